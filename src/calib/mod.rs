@@ -1,10 +1,40 @@
 //! Rig calibration: per-camera intrinsics, distortion, depth scale and range,
 //! `camera_to_world` extrinsics and sensor model, plus the booth volume and
-//! floor. Stored as JSON (`calib/*.json`, `docs/calibration.md`).
+//! floor. Stored as JSON (`calib/*.json`; the format is in
+//! `docs/calibration.md`).
 //!
-//! SKELETON: types only; validation, loading, Open3D import and the shipped
-//! rig files are being written.
+//! - [`Rig::load`] / [`Rig::from_json_str`] parse strictly (unknown fields are
+//!   errors) and validate; [`Rig::validate`] lists every problem;
+//!   [`Rig::save`] writes atomically.
+//! - [`open3d`] imports one camera's intrinsics from Open3D's
+//!   `PinholeCameraIntrinsic` JSON.
+//! - [`booth`] builds the default six-camera booth and the shipped rig files.
+//!
+//! Units: metres, pixels, degrees where a field name ends in `_deg`. Frames:
+//! world = booth floor, origin at the booth centre, +Y up, right-handed;
+//! camera = OpenCV (x right, y down, z forward).
+//!
+//! ```
+//! use scanbooth::calib::{Rig, booth::booth6};
+//!
+//! let rig = booth6(640, 480);
+//! let text = rig.to_json_pretty().unwrap();
+//! assert_eq!(Rig::from_json_str(&text, "booth6.json").unwrap(), rig);
+//! let centre_world = rig.camera(0).unwrap().camera_to_world().unwrap().translation;
+//! assert!((centre_world.y - 0.6).abs() < 1e-12);
+//! ```
 
+pub mod booth;
+mod error;
+mod file;
+pub mod open3d;
+mod validate;
+
+pub use error::{CalibError, CalibProblem, ProblemKind};
+pub use validate::RIG_FORMAT_VERSION;
+
+use crate::geom::RigidTransform;
+use glam::DMat3;
 use serde::{Deserialize, Serialize};
 
 /// A whole rig: the booth volume, the floor and every camera.
@@ -153,4 +183,61 @@ pub struct ExtrinsicError {
     pub rotation_deg: f64,
     /// Translation error standard deviation (m).
     pub translation: f64,
+}
+
+impl Rig {
+    /// The camera with this id, if any.
+    pub fn camera(&self, id: u16) -> Option<&Camera> {
+        self.cameras.iter().find(|c| c.id == id)
+    }
+
+    /// The ids of all cameras, in file order.
+    pub fn camera_ids(&self) -> Vec<u16> {
+        self.cameras.iter().map(|c| c.id).collect()
+    }
+
+    /// Checks that every id in `wanted` is a camera of this rig (a session
+    /// that lists camera 3 needs a rig with camera 3). `source_name` names the
+    /// file the rig came from, for the message. Returns
+    /// [`CalibError::MissingCameras`] with all missing ids (each once, in the
+    /// order asked) and the ids the rig has.
+    pub fn require_cameras(&self, source_name: &str, wanted: &[u16]) -> Result<(), CalibError> {
+        let mut missing: Vec<u16> = Vec::new();
+        for &id in wanted {
+            if self.camera(id).is_none() && !missing.contains(&id) {
+                missing.push(id);
+            }
+        }
+        if missing.is_empty() {
+            Ok(())
+        } else {
+            Err(CalibError::MissingCameras {
+                source_name: source_name.to_string(),
+                rig: self.name.clone(),
+                missing,
+                available: self.camera_ids(),
+            })
+        }
+    }
+}
+
+impl Camera {
+    /// The checked rigid transform from this camera's frame (OpenCV: x right,
+    /// y down, z forward) to the world frame (m). Fails with
+    /// [`CalibError::NotRigid`] if the matrix is not rigid (tolerance 1e-6);
+    /// a rig that passed [`Rig::validate`] never fails here.
+    pub fn camera_to_world(&self) -> Result<RigidTransform, CalibError> {
+        RigidTransform::from_rows(&self.camera_to_world).map_err(|source| CalibError::NotRigid {
+            camera: self.id,
+            source,
+        })
+    }
+
+    /// The pinhole matrix K = `[[fx, 0, cx], [0, fy, cy], [0, 0, 1]]` (px),
+    /// mapping a camera-frame point `p` to homogeneous pixel coordinates
+    /// `K·p` (pixel centres at integer coordinates). Distortion is not
+    /// included. glam matrices are column-major: `k.z_axis = (cx, cy, 1)`.
+    pub fn intrinsics_matrix(&self) -> DMat3 {
+        DMat3::from_cols_array(&[self.fx, 0.0, 0.0, 0.0, self.fy, 0.0, self.cx, self.cy, 1.0])
+    }
 }

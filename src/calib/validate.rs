@@ -1,0 +1,354 @@
+//! Validation of a parsed rig: every rule of docs/calibration.md, one
+//! [`CalibProblem`] per broken rule and field, all problems at once.
+
+use super::{BoothVolume, CalibProblem, Camera, Floor, ProblemKind, Rig, SensorModel};
+use crate::geom::RigidTransform;
+use glam::DVec3;
+use std::collections::HashMap;
+
+/// The rig-file format version this code reads and writes.
+pub const RIG_FORMAT_VERSION: u32 = 1;
+
+/// Collects problems; `camera` and a field prefix are set per camera.
+struct Problems {
+    list: Vec<CalibProblem>,
+}
+
+impl Problems {
+    fn push(&mut self, kind: ProblemKind, camera: Option<u16>, field: String, message: String) {
+        self.list.push(CalibProblem {
+            kind,
+            camera,
+            field,
+            message,
+        });
+    }
+}
+
+impl Rig {
+    /// Checks every validation rule and returns all problems (empty: valid).
+    ///
+    /// Rules: `version` is 1; at least one camera; unique ids; per camera
+    /// `width, height > 0`, `fx, fy > 0` finite, `cx ∈ [0, width)`,
+    /// `cy ∈ [0, height)`, finite distortion, `depth_scale > 0`,
+    /// `0 < depth_min < depth_max` finite, `camera_to_world` rigid (tolerance
+    /// 1e-6) and looking towards the booth volume (volume centre at z > 0 in
+    /// the camera frame), sensor parameters non-negative and finite with
+    /// probabilities in [0, 1] and the grazing angle in [0°, 90°]; volume
+    /// `min < max` on every axis; floor height finite and tolerance > 0.
+    pub fn validate(&self) -> Vec<CalibProblem> {
+        let mut p = Problems { list: Vec::new() };
+        if self.version != RIG_FORMAT_VERSION {
+            p.push(
+                ProblemKind::Version,
+                None,
+                "version".into(),
+                format!(
+                    "unsupported rig format version {}, expected {RIG_FORMAT_VERSION}",
+                    self.version
+                ),
+            );
+        }
+        let volume_ok = check_volume(&self.volume, &mut p);
+        check_floor(&self.floor, &mut p);
+        if self.cameras.is_empty() {
+            p.push(
+                ProblemKind::NoCameras,
+                None,
+                "cameras".into(),
+                "the rig has no camera; expected at least one".into(),
+            );
+        }
+        let mut first_index: HashMap<u16, usize> = HashMap::new();
+        for (i, cam) in self.cameras.iter().enumerate() {
+            if let Some(&j) = first_index.get(&cam.id) {
+                p.push(
+                    ProblemKind::DuplicateId,
+                    Some(cam.id),
+                    format!("cameras[{i}].id"),
+                    format!(
+                        "duplicate camera id {}: cameras[{j}] has the same id; ids must be unique",
+                        cam.id
+                    ),
+                );
+            } else {
+                first_index.insert(cam.id, i);
+            }
+            let volume_centre = volume_ok.then(|| volume_centre(&self.volume));
+            check_camera(i, cam, volume_centre, &mut p);
+        }
+        p.list
+    }
+}
+
+fn volume_centre(v: &BoothVolume) -> DVec3 {
+    (DVec3::from_array(v.min) + DVec3::from_array(v.max)) * 0.5
+}
+
+/// Returns whether the volume is usable (finite, non-empty).
+fn check_volume(v: &BoothVolume, p: &mut Problems) -> bool {
+    let mut ok = true;
+    for (axis, name) in ["x", "y", "z"].iter().enumerate() {
+        let (lo, hi) = (v.min[axis], v.max[axis]);
+        if !lo.is_finite() || !hi.is_finite() {
+            p.push(
+                ProblemKind::Volume,
+                None,
+                format!("volume.min[{axis}]"),
+                format!("volume {name} range [{lo}, {hi}] m is not finite"),
+            );
+            ok = false;
+        } else if lo >= hi {
+            p.push(
+                ProblemKind::Volume,
+                None,
+                format!("volume.min[{axis}]"),
+                format!("volume min {name} ({lo} m) must be less than max {name} ({hi} m)"),
+            );
+            ok = false;
+        }
+    }
+    ok
+}
+
+fn check_floor(f: &Floor, p: &mut Problems) {
+    if !f.height.is_finite() {
+        p.push(
+            ProblemKind::Floor,
+            None,
+            "floor.height".into(),
+            format!("floor height must be finite (m), got {}", f.height),
+        );
+    }
+    if !(f.tolerance.is_finite() && f.tolerance > 0.0) {
+        p.push(
+            ProblemKind::Floor,
+            None,
+            "floor.tolerance".into(),
+            format!(
+                "floor tolerance must be > 0 m and finite, got {}",
+                f.tolerance
+            ),
+        );
+    }
+}
+
+fn check_camera(i: usize, cam: &Camera, volume_centre: Option<DVec3>, p: &mut Problems) {
+    let id = Some(cam.id);
+    let field = |name: &str| format!("cameras[{i}].{name}");
+    for (name, v) in [("width", cam.width), ("height", cam.height)] {
+        if v == 0 {
+            p.push(
+                ProblemKind::ImageSize,
+                id,
+                field(name),
+                format!("image {name} must be > 0 px, got 0"),
+            );
+        }
+    }
+    for (name, v) in [("fx", cam.fx), ("fy", cam.fy)] {
+        if !(v.is_finite() && v > 0.0) {
+            p.push(
+                ProblemKind::FocalLength,
+                id,
+                field(name),
+                format!("focal length must be > 0 px and finite, got {v}"),
+            );
+        }
+    }
+    for (name, v, size) in [("cx", cam.cx, cam.width), ("cy", cam.cy, cam.height)] {
+        if !(v.is_finite() && v >= 0.0 && v < f64::from(size)) {
+            p.push(
+                ProblemKind::PrincipalPoint,
+                id,
+                field(name),
+                format!("principal point must lie in the image, [0, {size}) px, got {v}"),
+            );
+        }
+    }
+    if let Some(d) = &cam.distortion {
+        for (name, v) in [
+            ("k1", d.k1),
+            ("k2", d.k2),
+            ("p1", d.p1),
+            ("p2", d.p2),
+            ("k3", d.k3),
+        ] {
+            if !v.is_finite() {
+                p.push(
+                    ProblemKind::Distortion,
+                    id,
+                    field(&format!("distortion.{name}")),
+                    format!("distortion coefficient must be finite, got {v}"),
+                );
+            }
+        }
+    }
+    if !(cam.depth_scale.is_finite() && cam.depth_scale > 0.0) {
+        p.push(
+            ProblemKind::DepthScale,
+            id,
+            field("depth_scale"),
+            format!(
+                "depth_scale (stored units per metre) must be > 0 and finite, got {}",
+                cam.depth_scale
+            ),
+        );
+    }
+    check_depth_range(cam, &field, p);
+    match RigidTransform::from_rows(&cam.camera_to_world) {
+        Err(e) => p.push(
+            ProblemKind::NotRigid,
+            id,
+            field("camera_to_world"),
+            format!("{e}; expected a row-major 4×4 rigid transform (orthonormal rotation, det +1, last row 0 0 0 1)"),
+        ),
+        Ok(camera_to_world) => {
+            if let Some(c_world) = volume_centre {
+                let c_camera = camera_to_world.inverse().apply_point_f64(c_world);
+                if c_camera.z <= 0.0 {
+                    p.push(
+                        ProblemKind::FacesAwayFromVolume,
+                        id,
+                        field("camera_to_world"),
+                        format!(
+                            "the camera looks away from the booth: the volume centre {:?} m is at z = {:.3} m in the camera frame, expected z > 0 (the third rotation column is the viewing direction)",
+                            c_world.to_array(),
+                            c_camera.z
+                        ),
+                    );
+                }
+            }
+        }
+    }
+    check_sensor(
+        &cam.sensor,
+        cam.id,
+        &|name: &str| field(&format!("sensor.{name}")),
+        p,
+    );
+}
+
+fn check_depth_range(cam: &Camera, field: &dyn Fn(&str) -> String, p: &mut Problems) {
+    let id = Some(cam.id);
+    let min_ok = cam.depth_min.is_finite() && cam.depth_min > 0.0;
+    let max_ok = cam.depth_max.is_finite();
+    if !min_ok {
+        p.push(
+            ProblemKind::DepthRange,
+            id,
+            field("depth_min"),
+            format!("depth_min must be > 0 m and finite, got {}", cam.depth_min),
+        );
+    }
+    if !max_ok {
+        p.push(
+            ProblemKind::DepthRange,
+            id,
+            field("depth_max"),
+            format!("depth_max must be finite (m), got {}", cam.depth_max),
+        );
+    }
+    if min_ok && max_ok && cam.depth_min >= cam.depth_max {
+        p.push(
+            ProblemKind::DepthRange,
+            id,
+            field("depth_min"),
+            format!(
+                "depth_min ({} m) must be less than depth_max ({} m)",
+                cam.depth_min, cam.depth_max
+            ),
+        );
+    }
+}
+
+fn check_sensor(s: &SensorModel, camera: u16, field: &dyn Fn(&str) -> String, p: &mut Problems) {
+    let id = Some(camera);
+    let mut non_negative = |name: &str, v: f64, unit: &str| {
+        if !(v.is_finite() && v >= 0.0) {
+            p.push(
+                ProblemKind::SensorModel,
+                id,
+                field(name),
+                format!("must be ≥ 0{unit} and finite, got {v}"),
+            );
+        }
+    };
+    non_negative("axial_noise.a", s.axial_noise.a, " m");
+    non_negative("axial_noise.b", s.axial_noise.b, " 1/m");
+    non_negative("axial_noise.z0", s.axial_noise.z0, " m");
+    non_negative("lateral_jitter_px", s.lateral_jitter_px, " px");
+    if let Some(e) = &s.extrinsic_error {
+        non_negative("extrinsic_error.rotation_deg", e.rotation_deg, "°");
+        non_negative("extrinsic_error.translation", e.translation, " m");
+    }
+    let mut in_range = |name: &str, v: f64, lo: f64, hi: f64, what: &str| {
+        if !(v.is_finite() && v >= lo && v <= hi) {
+            p.push(
+                ProblemKind::SensorModel,
+                id,
+                field(name),
+                format!("{what} must be in [{lo}, {hi}], got {v}"),
+            );
+        }
+    };
+    in_range(
+        "grazing_dropout_deg",
+        s.grazing_dropout_deg,
+        0.0,
+        90.0,
+        "grazing angle (°)",
+    );
+    in_range(
+        "flying_pixel_prob",
+        s.flying_pixel_prob,
+        0.0,
+        1.0,
+        "probability",
+    );
+    in_range("missing_fraction", s.missing_fraction, 0.0, 1.0, "fraction");
+    if let Some(d) = &s.disparity {
+        let mut positive = |name: &str, v: f64, unit: &str| {
+            if !(v.is_finite() && v > 0.0) {
+                p.push(
+                    ProblemKind::SensorModel,
+                    id,
+                    field(name),
+                    format!("must be > 0{unit} and finite, got {v}"),
+                );
+            }
+        };
+        positive("disparity.baseline", d.baseline, " m");
+        positive("disparity.subpixel", d.subpixel, " steps per px");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::calib::booth::booth6;
+
+    #[test]
+    fn booth6_is_valid_at_all_resolutions() {
+        for (w, h) in [(640, 480), (320, 240), (160, 120)] {
+            assert_eq!(booth6(w, h).validate(), vec![], "{w}x{h}");
+        }
+    }
+
+    #[test]
+    fn camera_turned_round_faces_away() {
+        let mut rig = booth6(640, 480);
+        // Negate the camera's x and z axes (rotation columns 0 and 2): a
+        // rotation by 180° about its own y axis, still rigid, now facing out.
+        let m = &mut rig.cameras[4].camera_to_world;
+        for row in m.iter_mut().take(3) {
+            row[0] = -row[0];
+            row[2] = -row[2];
+        }
+        let problems = rig.validate();
+        assert_eq!(problems.len(), 1, "{problems:?}");
+        assert_eq!(problems[0].kind, ProblemKind::FacesAwayFromVolume);
+        assert_eq!(problems[0].camera, Some(4));
+        assert_eq!(problems[0].field, "cameras[4].camera_to_world");
+    }
+}
