@@ -98,7 +98,7 @@ pub fn parse_pinhole_intrinsic(text: &str, source: &str) -> Result<Open3dIntrins
         }
     }
     for (index, name, v, size) in [(6, "cx", cx, file.width), (7, "cy", cy, file.height)] {
-        if !(v.is_finite() && v >= 0.0 && v < f64::from(size)) {
+        if size > 0 && !(v.is_finite() && v >= 0.0 && v < f64::from(size)) {
             problem(
                 ProblemKind::PrincipalPoint,
                 format!("intrinsic_matrix[{index}]"),

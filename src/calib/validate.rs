@@ -91,11 +91,12 @@ fn check_volume(v: &BoothVolume, p: &mut Problems) -> bool {
     for (axis, name) in ["x", "y", "z"].iter().enumerate() {
         let (lo, hi) = (v.min[axis], v.max[axis]);
         if !lo.is_finite() || !hi.is_finite() {
+            let which = if lo.is_finite() { "max" } else { "min" };
             p.push(
                 ProblemKind::Volume,
                 None,
-                format!("volume.min[{axis}]"),
-                format!("volume {name} range [{lo}, {hi}] m is not finite"),
+                format!("volume.{which}[{axis}]"),
+                format!("volume {which} {name} must be finite (m), got [{lo}, {hi}]"),
             );
             ok = false;
         } else if lo >= hi {
@@ -157,7 +158,8 @@ fn check_camera(i: usize, cam: &Camera, volume_centre: Option<DVec3>, p: &mut Pr
         }
     }
     for (name, v, size) in [("cx", cam.cx, cam.width), ("cy", cam.cy, cam.height)] {
-        if !(v.is_finite() && v >= 0.0 && v < f64::from(size)) {
+        // A zero-size image is already reported; do not report its principal point too.
+        if size > 0 && !(v.is_finite() && v >= 0.0 && v < f64::from(size)) {
             p.push(
                 ProblemKind::PrincipalPoint,
                 id,
