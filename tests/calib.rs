@@ -803,3 +803,53 @@ fn random_bytes_and_mutated_rigs_never_panic() {
         "ok {ok}, parse {parse}, invalid {invalid}"
     );
 }
+
+#[test]
+fn deep_nesting_and_huge_numbers_are_parse_errors() {
+    // The typed schema refuses a nested array before descending, so deep
+    // nesting cannot exhaust the stack (serde_json also limits depth to 128).
+    let deep = format!(
+        "{{\"version\": {}{}",
+        "[".repeat(100_000),
+        "]".repeat(100_000)
+    );
+    let err = Rig::from_json_str(&deep, "deep.json").unwrap_err();
+    assert!(
+        matches!(err, CalibError::Parse { ref path, .. } if path == "version"),
+        "{err}"
+    );
+    let deep = "[".repeat(100_000);
+    let err = Rig::from_json_str(&deep, "deep.json").unwrap_err();
+    assert!(
+        matches!(
+            err,
+            CalibError::Parse {
+                line: 1,
+                column: 1,
+                ..
+            }
+        ),
+        "{err}"
+    );
+    let good = booth6(640, 480).to_json_pretty().unwrap();
+    let huge = good.replacen("\"fx\": 525.0", "\"fx\": 1e400", 1);
+    let err = Rig::from_json_str(&huge, "huge.json").unwrap_err();
+    assert!(
+        matches!(err, CalibError::Parse { ref path, .. } if path == "cameras[0].fx"),
+        "{err}"
+    );
+    let big_id = good.replacen("\"id\": 5", "\"id\": 70000", 1);
+    let err = Rig::from_json_str(&big_id, "id.json").unwrap_err();
+    assert!(
+        matches!(err, CalibError::Parse { ref path, .. } if path == "cameras[5].id"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_folder_is_not_a_rig_file() {
+    let err = Rig::load(&repo("fixtures/calib")).unwrap_err();
+    assert!(matches!(err, CalibError::Io { .. }), "{err}");
+    assert!(err.to_string().contains("fixtures/calib"), "{err}");
+    assert_eq!(err.class(), ErrorClass::BadInput);
+}
