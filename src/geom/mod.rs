@@ -35,9 +35,7 @@ pub enum GeomError {
         expected: usize,
     },
     /// A triangle references a vertex that does not exist.
-    #[error(
-        "triangle {triangle} references vertex {index}, but the mesh has {vertex_count} vertices"
-    )]
+    #[error("triangle {triangle} references vertex {index}, but the mesh has {vertex_count} vertices")]
     IndexOutOfRange {
         /// Triangle index.
         triangle: usize,
