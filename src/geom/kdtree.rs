@@ -129,8 +129,9 @@ impl KdTree {
         let Some(tree) = self.tree.as_ref() else {
             return Vec::new();
         };
-        // `!(radius >= 0.0)` also rejects NaN.
-        if !q.is_finite() || !(radius >= 0.0) {
+        // NaN fails `>= 0.0` and is rejected with the negative radii.
+        let radius_ok = radius >= 0.0;
+        if !q.is_finite() || !radius_ok {
             return Vec::new();
         }
         let radius_sq = radius * radius;
