@@ -52,7 +52,8 @@ pub struct ObjGroup {
     /// The name given after `g`.
     pub name: String,
     /// Ranges of `ObjData::triangles` made by this group's faces, in order
-    /// (one range per stretch of the file where the group was current).
+    /// (one range per stretch of the file where the group was current;
+    /// adjacent stretches are merged).
     pub triangle_ranges: Vec<Range<usize>>,
     /// Sorted, distinct 0-based vertex indices used by those faces.
     pub vertices: Vec<u32>,
@@ -366,7 +367,12 @@ impl ObjParser {
         let end = self.data.triangles.len();
         for (g, start) in self.current.drain(..) {
             if end > start {
-                self.data.groups[g].triangle_ranges.push(start..end);
+                let ranges = &mut self.data.groups[g].triangle_ranges;
+                // A stretch that continues the previous one extends it.
+                match ranges.last_mut() {
+                    Some(last) if last.end == start => last.end = end,
+                    _ => ranges.push(start..end),
+                }
             }
         }
     }
