@@ -132,14 +132,19 @@ fn binary_mesh(coord: &str, count: &str, index: &str, list_name: &str, be: bool)
          property uchar flags\nend_header\n"
     )
     .into_bytes();
-    let verts = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.5], [0.0, 1.0, 0.25]];
+    let verts: [[f64; 3]; 4] = [
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [1.0, 1.0, 0.5],
+        [0.0, 1.0, 0.25],
+    ];
     for v in verts {
         for c in v {
             match (coord, be) {
                 ("float", false) => out.extend((c as f32).to_le_bytes()),
                 ("float", true) => out.extend((c as f32).to_be_bytes()),
-                (_, false) => out.extend((c as f64).to_le_bytes()),
-                (_, true) => out.extend((c as f64).to_be_bytes()),
+                (_, false) => out.extend(c.to_le_bytes()),
+                (_, true) => out.extend(c.to_be_bytes()),
             }
         }
     }
@@ -231,7 +236,11 @@ fn ply_cloud_round_trips_are_exact_in_all_encodings() {
         let bytes = encode_cloud_ply(&cloud, enc).unwrap();
         let back = parse_ply(&bytes, "cloud.ply").unwrap();
         assert_eq!(back.encoding, enc);
-        assert_eq!(bits(&back.cloud.positions), bits(&cloud.positions), "{enc:?}");
+        assert_eq!(
+            bits(&back.cloud.positions),
+            bits(&cloud.positions),
+            "{enc:?}"
+        );
         assert_eq!(
             bits(back.cloud.normals.as_ref().unwrap()),
             bits(cloud.normals.as_ref().unwrap())
@@ -290,7 +299,10 @@ fn ply_vertex_count_larger_than_data_is_an_error_naming_the_element() {
     let mesh = grid_mesh(4, 2);
     let bytes = encode_mesh_ply(&mesh, PlyEncoding::BinaryLittleEndian).unwrap();
     let mut bad = bytes.clone();
-    let at = bytes.windows(17).position(|w| w == b"element vertex 16").unwrap();
+    let at = bytes
+        .windows(17)
+        .position(|w| w == b"element vertex 16")
+        .unwrap();
     bad.splice(at..at + 17, b"element vertex 160".iter().copied());
     let e = parse_ply(&bad, "short.ply").unwrap_err();
     match e.kind() {
@@ -300,7 +312,11 @@ fn ply_vertex_count_larger_than_data_is_an_error_naming_the_element() {
         }
         k => panic!("wrong kind {k:?}"),
     }
-    assert!(e.to_string().starts_with("short.ply: the header declares 160 `vertex`"), "{e}");
+    assert!(
+        e.to_string()
+            .starts_with("short.ply: the header declares 160 `vertex`"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -312,14 +328,23 @@ fn ply_absurd_header_count_fails_fast() {
     // Refused from the header alone: 10^12 vertices would be 12 TB.
     let e = parse_ply(&bytes, "huge.ply").unwrap_err();
     assert!(
-        matches!(e.kind(), PlyErrorKind::TooShort { count: 1_000_000_000_000, .. }),
+        matches!(
+            e.kind(),
+            PlyErrorKind::TooShort {
+                count: 1_000_000_000_000,
+                ..
+            }
+        ),
         "{e}"
     );
     // Same for an element we would skip, and for a property-less element.
     let text = "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\n\
         property float z\nelement junk 99999999999\nend_header\n";
     let e = parse_ply(text.as_bytes(), "junk.ply").unwrap_err();
-    assert!(matches!(e.kind(), PlyErrorKind::TooShort { element, .. } if element == "junk"), "{e}");
+    assert!(
+        matches!(e.kind(), PlyErrorKind::TooShort { element, .. } if element == "junk"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -363,10 +388,20 @@ fn ply_face_index_out_of_range_names_face_and_index() {
     );
     let neg = text.replace("3 0 99 2", "3 0 -1 2");
     let e = parse_ply(neg.as_bytes(), "mesh.ply").unwrap_err();
-    assert!(matches!(e.kind(), PlyErrorKind::FaceIndex { face: 12, index: -1, .. }));
+    assert!(matches!(
+        e.kind(),
+        PlyErrorKind::FaceIndex {
+            face: 12,
+            index: -1,
+            ..
+        }
+    ));
     let short = text.replace("3 0 99 2", "2 0 1");
     let e = parse_ply(short.as_bytes(), "mesh.ply").unwrap_err();
-    assert!(matches!(e.kind(), PlyErrorKind::FaceTooShort { face: 12, len: 2 }), "{e}");
+    assert!(
+        matches!(e.kind(), PlyErrorKind::FaceTooShort { face: 12, len: 2 }),
+        "{e}"
+    );
 }
 
 #[test]
@@ -387,12 +422,22 @@ fn ply_non_finite_coordinates_are_counted() {
         }
     }
     let e = parse_ply(&bytes, "nan.ply").unwrap_err();
-    assert!(matches!(e.kind(), PlyErrorKind::NonFinite { count: 2, first: 1 }));
+    assert!(matches!(
+        e.kind(),
+        PlyErrorKind::NonFinite { count: 2, first: 1 }
+    ));
     assert_eq!(
         e.to_string(),
         "nan.ply: 2 vertices have NaN or infinite coordinates (first: vertex 1)"
     );
-    let ok = parse_ply_with(&bytes, "nan.ply", &ReadOptions { allow_non_finite: true }).unwrap();
+    let ok = parse_ply_with(
+        &bytes,
+        "nan.ply",
+        &ReadOptions {
+            allow_non_finite: true,
+        },
+    )
+    .unwrap();
     assert_eq!(ok.cloud.len(), 4);
     assert!(ok.cloud.positions[1].x.is_nan());
     assert!(encode_cloud_ply(&cloud, PlyEncoding::Ascii).is_err());
@@ -402,7 +447,10 @@ fn ply_non_finite_coordinates_are_counted() {
 fn ply_header_problems_name_the_field() {
     let no_vertex = "ply\nformat ascii 1.0\nelement face 0\nproperty list uchar int vertex_indices\nend_header\n";
     let e = parse_ply(no_vertex.as_bytes(), "a.ply").unwrap_err();
-    assert_eq!(e.to_string(), "a.ply: the header declares no `vertex` element");
+    assert_eq!(
+        e.to_string(),
+        "a.ply: the header declares no `vertex` element"
+    );
 
     let int_x = "ply\nformat ascii 1.0\nelement vertex 1\nproperty int x\nproperty float y\nproperty float z\nend_header\n1 2 3\n";
     let e = parse_ply(int_x.as_bytes(), "b.ply").unwrap_err();
@@ -413,7 +461,10 @@ fn ply_header_problems_name_the_field() {
 
     let half_normals = "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nproperty float nx\nend_header\n1 2 3 4\n";
     let e = parse_ply(half_normals.as_bytes(), "c.ply").unwrap_err();
-    assert_eq!(e.to_string(), "c.ply: element `vertex` has no property `ny`");
+    assert_eq!(
+        e.to_string(),
+        "c.ply: element `vertex` has no property `ny`"
+    );
 
     let e = parse_ply(b"not a ply file\n", "d.ply").unwrap_err();
     assert!(matches!(e.kind(), PlyErrorKind::Header(_)), "{e}");
@@ -421,7 +472,10 @@ fn ply_header_problems_name_the_field() {
 
     let bad_number = "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 two 3\n";
     let e = parse_ply(bad_number.as_bytes(), "e.ply").unwrap_err();
-    assert!(matches!(e.kind(), PlyErrorKind::Payload { element, .. } if element == "vertex"), "{e}");
+    assert!(
+        matches!(e.kind(), PlyErrorKind::Payload { element, .. } if element == "vertex"),
+        "{e}"
+    );
 }
 
 // --------------------------------------------------------------------- OBJ
@@ -492,20 +546,38 @@ fn obj_groups_record_ranges_and_vertex_sets() {
 fn obj_bad_indices_name_file_line_and_problem() {
     let head = "v 0 0 0\nv 1 0 0\nv 1 1 0\n";
     let cases: [(&str, &str); 8] = [
-        ("f 0 1 2", "base.obj:4: face index 0 is invalid (OBJ indices start at 1)"),
-        ("f 1 2 4", "base.obj:4: face index 4 refers to nothing: 3 defined before this line"),
-        ("f -4 1 2", "base.obj:4: face index -4 refers to nothing: 3 defined before this line"),
+        (
+            "f 0 1 2",
+            "base.obj:4: face index 0 is invalid (OBJ indices start at 1)",
+        ),
+        (
+            "f 1 2 4",
+            "base.obj:4: face index 4 refers to nothing: 3 defined before this line",
+        ),
+        (
+            "f -4 1 2",
+            "base.obj:4: face index -4 refers to nothing: 3 defined before this line",
+        ),
         (
             "f 1/1 2/1 3/1",
             "base.obj:4: texture coordinate index 1 refers to nothing: 0 defined before this line",
         ),
-        ("f 1//2 2 3", "base.obj:4: normal index 2 refers to nothing: 0 defined before this line"),
-        ("f 1 2", "base.obj:4: face has 2 vertices, expected at least 3"),
+        (
+            "f 1//2 2 3",
+            "base.obj:4: normal index 2 refers to nothing: 0 defined before this line",
+        ),
+        (
+            "f 1 2",
+            "base.obj:4: face has 2 vertices, expected at least 3",
+        ),
         (
             "f 1 x 3",
             "base.obj:4: `f` expects vertex references like 1, 1/2, 1//3 or 1/2/3, found `x`",
         ),
-        ("v 1 2", "base.obj:4: `v` expects three numbers x y z, found `end of line`"),
+        (
+            "v 1 2",
+            "base.obj:4: `v` expects three numbers x y z, found `end of line`",
+        ),
     ];
     for (line, message) in cases {
         let e = parse_obj(format!("{head}{line}\n"), "base.obj").unwrap_err();
@@ -525,7 +597,10 @@ fn obj_face_with_too_many_vertices_is_refused() {
     }
     let e = parse_obj(&text, "long.obj").unwrap_err();
     assert!(matches!(e.kind, ObjErrorKind::FaceTooLong));
-    assert_eq!(e.to_string(), "long.obj:2: face has more than 65536 vertices");
+    assert_eq!(
+        e.to_string(),
+        "long.obj:2: face has more than 65536 vertices"
+    );
 }
 
 #[test]
@@ -618,4 +693,65 @@ fn fuzz_parsers_never_panic() {
             assert!(d.triangles.iter().flatten().all(|&i| (i as usize) < n));
         }
     }
+}
+
+// ------------------------------------------------------------------ trimesh
+
+/// Our PLY output opens in trimesh (an independent reader) with the right
+/// counts and first vertex. Ignored by default because it needs Python with
+/// trimesh and numpy; `.ci/run` runs it explicitly after
+/// `pip install trimesh numpy`. Run explicitly without trimesh, it fails
+/// (it must not pass without having checked anything).
+#[test]
+#[ignore = "needs python3 with trimesh and numpy"]
+fn ply_opens_in_trimesh() {
+    let probe = std::process::Command::new("python3")
+        .args(["-c", "import trimesh, numpy"])
+        .status();
+    assert!(
+        matches!(probe, Ok(s) if s.success()),
+        "ply_opens_in_trimesh: python3 cannot import trimesh and numpy (pip install trimesh numpy)"
+    );
+    let dir = TempDir::new("ply_opens_in_trimesh");
+    let mut mesh = grid_mesh(30, 12);
+    mesh.normals = Some(mesh.vertex_normals());
+    mesh.colors = Some((0..900).map(|i| [(i % 256) as u8, 100, 200]).collect());
+    let cloud = rich_cloud(500, 4);
+    let sidecar = |name: &str, vertices: usize, faces: usize, first: Vec3| {
+        let json = serde_json::json!({
+            "vertices": vertices,
+            "faces": faces,
+            "first_vertex": [first.x as f64, first.y as f64, first.z as f64],
+        });
+        std::fs::write(dir.0.join(format!("{name}.json")), json.to_string()).unwrap();
+    };
+    for (enc, tag) in [
+        (PlyEncoding::Ascii, "ascii"),
+        (PlyEncoding::BinaryLittleEndian, "binary"),
+    ] {
+        let name = format!("mesh_{tag}");
+        write_mesh_ply(&dir.0.join(format!("{name}.ply")), &mesh, enc).unwrap();
+        sidecar(
+            &name,
+            mesh.positions.len(),
+            mesh.triangles.len(),
+            mesh.positions[0],
+        );
+        let name = format!("cloud_{tag}");
+        write_cloud_ply(&dir.0.join(format!("{name}.ply")), &cloud, enc).unwrap();
+        sidecar(&name, cloud.len(), 0, cloud.positions[0]);
+    }
+    let script = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/python/check_ply_trimesh.py"
+    );
+    let out = std::process::Command::new("python3")
+        .arg(script)
+        .arg(&dir.0)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    println!("{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "trimesh check failed:\n{stdout}");
+    assert!(stdout.contains("4/4 files match"), "{stdout}");
 }
