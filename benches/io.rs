@@ -4,6 +4,7 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use glam::Vec3;
 use scanbooth::geom::{PointCloud, TriMesh};
+use scanbooth::io::obj::parse_obj;
 use scanbooth::io::ply::{PlyEncoding, encode_cloud_ply, encode_mesh_ply, parse_ply};
 use std::hint::black_box;
 
@@ -76,9 +77,42 @@ fn ply_cloud(c: &mut Criterion) {
     g.finish();
 }
 
+/// An OBJ the size of MakeHuman's base.obj (~19k vertices, quads, groups,
+/// about 1.5 MB of text).
+fn obj_base_sized(c: &mut Criterion) {
+    use std::fmt::Write as _;
+    let side = 139; // 19321 vertices
+    let mut text = String::new();
+    for row in 0..side {
+        for col in 0..side {
+            let _ = writeln!(
+                text,
+                "v {:.6} {:.6} {:.6}",
+                col as f32 * 0.0731,
+                row as f32 * 0.1173,
+                0.5
+            );
+        }
+    }
+    for row in 0..side - 1 {
+        if row % 20 == 0 {
+            let _ = writeln!(text, "g group{}", row / 20);
+        }
+        for col in 0..side - 1 {
+            let i = row * side + col + 1;
+            let _ = writeln!(text, "f {} {} {} {}", i, i + 1, i + side + 1, i + side);
+        }
+    }
+    let mut g = c.benchmark_group("obj_base_sized");
+    g.bench_function("parse", |b| {
+        b.iter(|| parse_obj(black_box(&text), "base.obj"))
+    });
+    g.finish();
+}
+
 // DEPTH PNG: the 16-bit depth PNG benchmark (640×480 encode and decode, see
 // DESIGN §7) goes here as `fn depth_png(c: &mut Criterion)`, added to the
 // `criterion_group!` list below, by whoever writes `io`'s depth PNG module.
 
-criterion_group!(benches, ply_mesh, ply_cloud);
+criterion_group!(benches, ply_mesh, ply_cloud, obj_base_sized);
 criterion_main!(benches);
