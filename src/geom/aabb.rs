@@ -49,8 +49,12 @@ mod tests {
 
     #[test]
     fn box_of_points_and_containment() {
-        let b = Aabb::from_points(&[Vec3::new(1.0, -2.0, 0.5), Vec3::new(-1.0, 3.0, 0.0), Vec3::NAN])
-            .unwrap();
+        let b = Aabb::from_points(&[
+            Vec3::new(1.0, -2.0, 0.5),
+            Vec3::new(-1.0, 3.0, 0.0),
+            Vec3::NAN,
+        ])
+        .unwrap();
         assert_eq!(b.min, Vec3::new(-1.0, -2.0, 0.0));
         assert_eq!(b.max, Vec3::new(1.0, 3.0, 0.5));
         assert_eq!(b.size(), Vec3::new(2.0, 5.0, 0.5));

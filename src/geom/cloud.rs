@@ -82,7 +82,11 @@ impl PointCloud {
     }
 }
 
-fn check_len(attribute: &'static str, got: Option<usize>, expected: usize) -> Result<(), GeomError> {
+fn check_len(
+    attribute: &'static str,
+    got: Option<usize>,
+    expected: usize,
+) -> Result<(), GeomError> {
     match got {
         Some(got) if got != expected => Err(GeomError::AttributeLength {
             attribute,
@@ -111,7 +115,10 @@ mod tests {
         );
         c.normals = None;
         c.positions[1].y = f32::NAN;
-        assert_eq!(c.validate(), Err(GeomError::NonFinite { count: 1, first: 1 }));
+        assert_eq!(
+            c.validate(),
+            Err(GeomError::NonFinite { count: 1, first: 1 })
+        );
     }
 
     #[test]

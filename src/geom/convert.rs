@@ -63,7 +63,11 @@ mod tests {
 
     #[test]
     fn isometry_round_trip() {
-        let t = RigidTransform::from_axis_angle(DVec3::new(0.2, 1.0, -0.3), 1.1, DVec3::new(1.0, 2.0, 3.0));
+        let t = RigidTransform::from_axis_angle(
+            DVec3::new(0.2, 1.0, -0.3),
+            1.1,
+            DVec3::new(1.0, 2.0, 3.0),
+        );
         let iso = rigid_to_isometry(&t);
         let p = DVec3::new(0.5, -0.25, 2.0);
         let a = t.apply_point_f64(p);
@@ -71,6 +75,9 @@ mod tests {
         assert!((a - DVec3::new(b.x, b.y, b.z)).length() < 1e-12);
         let back = isometry_to_rigid(&iso);
         assert!(back.rotation.abs_diff_eq(t.rotation, 1e-12));
-        assert_eq!(vec3_to_na(Vec3::new(1.0, 2.0, 3.0)), Vector3::new(1.0, 2.0, 3.0));
+        assert_eq!(
+            vec3_to_na(Vec3::new(1.0, 2.0, 3.0)),
+            Vector3::new(1.0, 2.0, 3.0)
+        );
     }
 }

@@ -18,14 +18,19 @@ pub struct KdTree {
 impl KdTree {
     /// Builds the tree.
     pub fn build(points: &[Vec3]) -> Self {
-        KdTree { points: points.to_vec() }
+        KdTree {
+            points: points.to_vec(),
+        }
     }
     /// Nearest point.
     pub fn nearest(&self, q: Vec3) -> Option<Neighbour> {
         self.points
             .iter()
             .enumerate()
-            .map(|(index, p)| Neighbour { index, dist_sq: p.distance_squared(q) })
+            .map(|(index, p)| Neighbour {
+                index,
+                dist_sq: p.distance_squared(q),
+            })
             .min_by(|a, b| a.dist_sq.total_cmp(&b.dist_sq))
     }
 }

@@ -72,9 +72,11 @@ impl TriMesh {
         let mut acc = vec![Vec3::ZERO; self.positions.len()];
         for tri in &self.triangles {
             let [a, b, c] = tri.map(|i| i as usize);
-            let (Some(pa), Some(pb), Some(pc)) =
-                (self.positions.get(a), self.positions.get(b), self.positions.get(c))
-            else {
+            let (Some(pa), Some(pb), Some(pc)) = (
+                self.positions.get(a),
+                self.positions.get(b),
+                self.positions.get(c),
+            ) else {
                 continue;
             };
             let n = (*pb - *pa).cross(*pc - *pa);

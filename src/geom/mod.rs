@@ -35,7 +35,9 @@ pub enum GeomError {
         expected: usize,
     },
     /// A triangle references a vertex that does not exist.
-    #[error("triangle {triangle} references vertex {index}, but the mesh has {vertex_count} vertices")]
+    #[error(
+        "triangle {triangle} references vertex {index}, but the mesh has {vertex_count} vertices"
+    )]
     IndexOutOfRange {
         /// Triangle index.
         triangle: usize,

@@ -78,7 +78,10 @@ impl RigidTransform {
                 reason: format!("rotation determinant is {det:.6}, expected +1 (a reflection?)"),
             });
         }
-        Ok(RigidTransform::new(r, DVec3::new(m[0][3], m[1][3], m[2][3])))
+        Ok(RigidTransform::new(
+            r,
+            DVec3::new(m[0][3], m[1][3], m[2][3]),
+        ))
     }
 
     /// Row-major 4×4 matrix.
@@ -129,7 +132,8 @@ impl RigidTransform {
 
     /// Rotation angle of `R` in radians, in [0, π].
     pub fn rotation_angle(&self) -> f64 {
-        let c = ((self.rotation.x_axis.x + self.rotation.y_axis.y + self.rotation.z_axis.z - 1.0) * 0.5)
+        let c = ((self.rotation.x_axis.x + self.rotation.y_axis.y + self.rotation.z_axis.z - 1.0)
+            * 0.5)
             .clamp(-1.0, 1.0);
         c.acos()
     }
@@ -138,7 +142,10 @@ impl RigidTransform {
     /// translation distance (m) of `self⁻¹ ∘ other`.
     pub fn difference(&self, other: &RigidTransform) -> (f64, f64) {
         let d = self.inverse().compose(other);
-        (d.rotation_angle(), (self.translation - other.translation).length())
+        (
+            d.rotation_angle(),
+            (self.translation - other.translation).length(),
+        )
     }
 }
 
@@ -154,7 +161,11 @@ mod tests {
 
     #[test]
     fn rows_round_trip_and_inverse() {
-        let t = RigidTransform::from_axis_angle(DVec3::new(1.0, 2.0, 3.0), 0.7, DVec3::new(0.1, -0.2, 1.5));
+        let t = RigidTransform::from_axis_angle(
+            DVec3::new(1.0, 2.0, 3.0),
+            0.7,
+            DVec3::new(0.1, -0.2, 1.5),
+        );
         let back = RigidTransform::from_rows(&t.to_rows()).unwrap();
         assert!((back.rotation - t.rotation).abs_diff_eq(DMat3::ZERO, 1e-15));
         let id = t.compose(&t.inverse());
