@@ -11,8 +11,8 @@ use scanbooth::error::{Classify, ErrorClass};
 use scanbooth::io::atomic::FaultyStorage;
 use scanbooth::io::depth_png::{ColorImage, DepthImage, encode_depth_png};
 use scanbooth::io::session::{
-    CameraEvent, CameraEventKind, MANIFEST_FILE, Manifest, Session, SessionError, SessionStatus, SessionWriter,
-    ShotFrame, parse_manifest,
+    CameraEvent, CameraEventKind, MANIFEST_FILE, Manifest, Session, SessionError, SessionStatus,
+    SessionWriter, ShotFrame, parse_manifest,
 };
 
 /// splitmix64: the seeded generator of these tests.
@@ -48,7 +48,12 @@ fn camera(id: u16, width: u32, height: u32) -> Camera {
         depth_scale: 1000.0,
         depth_min: 0.3,
         depth_max: 4.0,
-        camera_to_world: [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 1.0], [0.0, 0.0, 1.0, -1.5], [0.0, 0.0, 0.0, 1.0]],
+        camera_to_world: [
+            [1.0, 0.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0, 1.0],
+            [0.0, 0.0, 1.0, -1.5],
+            [0.0, 0.0, 0.0, 1.0],
+        ],
         sensor: SensorModel::default(),
     }
 }
@@ -57,8 +62,14 @@ fn rig(n: u16) -> Rig {
     Rig {
         version: 1,
         name: "test rig".to_string(),
-        volume: BoothVolume { min: [-1.0, 0.0, -1.0], max: [1.0, 2.2, 1.0] },
-        floor: Floor { height: 0.0, tolerance: 0.01 },
+        volume: BoothVolume {
+            min: [-1.0, 0.0, -1.0],
+            max: [1.0, 2.2, 1.0],
+        },
+        floor: Floor {
+            height: 0.0,
+            tolerance: 0.01,
+        },
         cameras: (0..n).map(|id| camera(id, W, H)).collect(),
     }
 }
@@ -66,7 +77,15 @@ fn rig(n: u16) -> Rig {
 /// The deterministic depth frame of (shot, camera).
 fn depth(shot: usize, cam: u16) -> DepthImage {
     let mut rng = Rng((shot as u64) << 16 | u64::from(cam));
-    let data = (0..W * H).map(|_| if rng.below(10) == 0 { 0 } else { 500 + rng.below(3000) as u16 }).collect();
+    let data = (0..W * H)
+        .map(|_| {
+            if rng.below(10) == 0 {
+                0
+            } else {
+                500 + rng.below(3000) as u16
+            }
+        })
+        .collect();
     DepthImage::from_data(W, H, data).unwrap()
 }
 
@@ -89,8 +108,10 @@ fn write_session(dir: &Path, n: u16, shots: usize) -> Manifest {
 
 fn add_shots(w: &mut SessionWriter, n: u16, shots: std::ops::Range<usize>) {
     for s in shots {
-        let imgs: Vec<(u16, DepthImage, ColorImage)> =
-            (0..n).filter(|&c| !(s == 1 && n > 1 && c == n - 1)).map(|c| (c, depth(s, c), color(s, c))).collect();
+        let imgs: Vec<(u16, DepthImage, ColorImage)> = (0..n)
+            .filter(|&c| !(s == 1 && n > 1 && c == n - 1))
+            .map(|c| (c, depth(s, c), color(s, c)))
+            .collect();
         let frames: Vec<ShotFrame<'_>> = imgs
             .iter()
             .map(|(c, d, col)| ShotFrame {
@@ -115,7 +136,11 @@ fn read_manifest(dir: &Path) -> Manifest {
 }
 
 fn write_manifest(dir: &Path, m: &Manifest) {
-    fs::write(dir.join(MANIFEST_FILE), serde_json::to_vec_pretty(m).unwrap()).unwrap();
+    fs::write(
+        dir.join(MANIFEST_FILE),
+        serde_json::to_vec_pretty(m).unwrap(),
+    )
+    .unwrap();
 }
 
 fn problems(dir: &Path) -> Vec<String> {
@@ -135,25 +160,52 @@ fn round_trip_frames_and_manifest() {
     let s = Session::open(&dir).unwrap();
     assert_eq!(s.manifest(), &written);
     assert!(s.verified());
-    assert_eq!((s.shot_count(), s.unlisted_files(), s.temp_files()), (5, 0, 0));
+    assert_eq!(
+        (s.shot_count(), s.unlisted_files(), s.temp_files()),
+        (5, 0, 0)
+    );
     let m = s.manifest();
-    assert_eq!((m.format.as_str(), m.format_version, m.id.as_str()), ("scanbooth-session", 1, "test-session"));
+    assert_eq!(
+        (m.format.as_str(), m.format_version, m.id.as_str()),
+        ("scanbooth-session", 1, "test-session")
+    );
     assert_eq!(m.software_version, env!("CARGO_PKG_VERSION"));
     assert_eq!(m.status, SessionStatus::Complete);
     assert_eq!(m.cameras, vec![0, 1, 2]);
     assert_eq!(m.rig, rig(3));
-    assert!(m.created.len() == 20 && m.created.ends_with('Z') && m.created.as_bytes()[10] == b'T', "{}", m.created);
-    assert_eq!((m.shots[1].complete, m.shots[1].missing.clone()), (false, vec![2]));
+    assert!(
+        m.created.len() == 20 && m.created.ends_with('Z') && m.created.as_bytes()[10] == b'T',
+        "{}",
+        m.created
+    );
+    assert_eq!(
+        (m.shots[1].complete, m.shots[1].missing.clone()),
+        (false, vec![2])
+    );
     assert_eq!((m.shots[0].complete, m.shots[0].missing.len()), (true, 0));
     assert_eq!(m.shots[3].frames[1].file, "cam1/000003.depth.png");
     for shot in 0..5 {
         for cam in 0..3u16 {
             if shot == 1 && cam == 2 {
-                assert!(matches!(s.frame(shot, cam), Err(SessionError::NoSuchFrame { shot: 1, camera: 2, .. })));
+                assert!(matches!(
+                    s.frame(shot, cam),
+                    Err(SessionError::NoSuchFrame {
+                        shot: 1,
+                        camera: 2,
+                        ..
+                    })
+                ));
                 continue;
             }
-            assert_eq!(s.frame(shot, cam).unwrap(), depth(shot, cam), "shot {shot} cam {cam}");
-            assert_eq!(s.frame_entry(shot, cam).unwrap().timestamp_ns, timestamp(shot, cam));
+            assert_eq!(
+                s.frame(shot, cam).unwrap(),
+                depth(shot, cam),
+                "shot {shot} cam {cam}"
+            );
+            assert_eq!(
+                s.frame_entry(shot, cam).unwrap().timestamp_ns,
+                timestamp(shot, cam)
+            );
             let col = s.color(shot, cam).unwrap();
             assert_eq!(col, (cam == 0).then(|| color(shot, cam)));
         }
@@ -191,7 +243,10 @@ fn missing_frame_is_named() {
     write_session(&dir, 3, 4);
     fs::remove_file(dir.join("cam1/000002.depth.png")).unwrap();
     let p = problems(&dir);
-    assert_eq!(p, vec!["cam1/000002.depth.png: listed in shots[2] (camera 1) but missing".to_string()]);
+    assert_eq!(
+        p,
+        vec!["cam1/000002.depth.png: listed in shots[2] (camera 1) but missing".to_string()]
+    );
     let err = Session::open(&dir).unwrap_err();
     assert_eq!(err.class(), ErrorClass::BadInput);
     assert!(err.to_string().contains("cam1/000002.depth.png"), "{err}");
@@ -201,7 +256,11 @@ fn missing_frame_is_named() {
 /// content problem remains.
 fn replace_frame(dir: &Path, shot: usize, cam: u16, bytes: &[u8]) {
     let mut m = read_manifest(dir);
-    let f = m.shots[shot].frames.iter_mut().find(|f| f.camera == cam).unwrap();
+    let f = m.shots[shot]
+        .frames
+        .iter_mut()
+        .find(|f| f.camera == cam)
+        .unwrap();
     fs::write(dir.join(&f.file), bytes).unwrap();
     f.crc32 = crc32fast::hash(bytes);
     write_manifest(dir, &m);
@@ -211,13 +270,31 @@ fn replace_frame(dir: &Path, shot: usize, cam: u16, bytes: &[u8]) {
 fn frame_of_wrong_size_is_named_with_both_sizes() {
     let (_tmp, dir) = session_dir();
     write_session(&dir, 3, 3);
-    replace_frame(&dir, 1, 1, &encode_depth_png(&DepthImage::new(16, 12)).unwrap());
-    assert_eq!(problems(&dir), vec!["cam1/000001.depth.png: size 16x12 differs from camera 1 (32x24)".to_string()]);
+    replace_frame(
+        &dir,
+        1,
+        1,
+        &encode_depth_png(&DepthImage::new(16, 12)).unwrap(),
+    );
+    assert_eq!(
+        problems(&dir),
+        vec!["cam1/000001.depth.png: size 16x12 differs from camera 1 (32x24)".to_string()]
+    );
     // Opening without verification does not read it; reading the frame does.
     let s = Session::open_unverified(&dir).unwrap();
     let err = s.frame(1, 1).unwrap_err();
     assert!(
-        matches!(err, SessionError::FrameSize { width: 16, height: 12, expected_width: 32, expected_height: 24, camera: 1, .. }),
+        matches!(
+            err,
+            SessionError::FrameSize {
+                width: 16,
+                height: 12,
+                expected_width: 32,
+                expected_height: 24,
+                camera: 1,
+                ..
+            }
+        ),
         "{err:?}"
     );
 }
@@ -238,7 +315,10 @@ fn eight_bit_png_as_frame_is_named() {
     replace_frame(&dir, 0, 0, &png);
     assert_eq!(
         problems(&dir),
-        vec!["cam0/000000.depth.png: PNG colour type is 8-bit grayscale, expected 16-bit grayscale".to_string()]
+        vec![
+            "cam0/000000.depth.png: PNG colour type is 8-bit grayscale, expected 16-bit grayscale"
+                .to_string()
+        ]
     );
 }
 
@@ -250,29 +330,45 @@ fn timestamps_not_increasing_name_camera_and_shot() {
     m.shots[3].frames[1].timestamp_ns = m.shots[2].frames[1].timestamp_ns;
     write_manifest(&dir, &m);
     let t = timestamp(2, 1);
-    assert_eq!(problems(&dir), vec![format!("camera 1: shots[3] timestamp_ns {t} is not after shots[2] ({t})")]);
+    assert_eq!(
+        problems(&dir),
+        vec![format!(
+            "camera 1: shots[3] timestamp_ns {t} is not after shots[2] ({t})"
+        )]
+    );
 }
 
 #[test]
 fn wrong_format_version_says_found_and_supported() {
     let (_tmp, dir) = session_dir();
     write_session(&dir, 2, 1);
-    let mut v: serde_json::Value = serde_json::from_slice(&fs::read(dir.join(MANIFEST_FILE)).unwrap()).unwrap();
+    let mut v: serde_json::Value =
+        serde_json::from_slice(&fs::read(dir.join(MANIFEST_FILE)).unwrap()).unwrap();
     v["format_version"] = 2.into();
     v["a_field_of_version_2"] = true.into(); // the version is reported, not the unknown field
     fs::write(dir.join(MANIFEST_FILE), serde_json::to_vec(&v).unwrap()).unwrap();
     let err = Session::open(&dir).unwrap_err();
     match &err {
-        SessionError::UnsupportedVersion { file, found, supported } => {
+        SessionError::UnsupportedVersion {
+            file,
+            found,
+            supported,
+        } => {
             assert!(file.ends_with("session.json"), "{file}");
             assert_eq!((found.as_str(), *supported), ("2", 1));
         }
         other => panic!("expected UnsupportedVersion, got {other:?}"),
     }
-    assert!(err.to_string().contains("field `format_version` is 2, this build reads version 1"), "{err}");
+    assert!(
+        err.to_string()
+            .contains("field `format_version` is 2, this build reads version 1"),
+        "{err}"
+    );
     v["format"] = "something-else".into();
     fs::write(dir.join(MANIFEST_FILE), serde_json::to_vec(&v).unwrap()).unwrap();
-    assert!(matches!(Session::open(&dir), Err(SessionError::WrongFormat { found, .. }) if found == "\"something-else\""));
+    assert!(
+        matches!(Session::open(&dir), Err(SessionError::WrongFormat { found, .. }) if found == "\"something-else\"")
+    );
 }
 
 #[test]
@@ -280,8 +376,17 @@ fn several_problems_are_all_reported() {
     let (_tmp, dir) = session_dir();
     write_session(&dir, 3, 4);
     fs::remove_file(dir.join("cam2/000003.depth.png")).unwrap();
-    replace_frame(&dir, 0, 2, &encode_depth_png(&DepthImage::new(8, 8)).unwrap());
-    fs::write(dir.join("cam1/000002.depth.png"), encode_depth_png(&depth(0, 0)).unwrap()).unwrap(); // crc mismatch
+    replace_frame(
+        &dir,
+        0,
+        2,
+        &encode_depth_png(&DepthImage::new(8, 8)).unwrap(),
+    );
+    fs::write(
+        dir.join("cam1/000002.depth.png"),
+        encode_depth_png(&depth(0, 0)).unwrap(),
+    )
+    .unwrap(); // crc mismatch
     let mut m = read_manifest(&dir);
     m.shots[2].frames[0].timestamp_ns = 5; // cam 0 goes back in time
     m.cameras.push(9); // not in the rig
@@ -297,7 +402,10 @@ fn several_problems_are_all_reported() {
         "shots[0].missing: [] but the frames lack cameras [9]",
     ];
     for e in expect {
-        assert!(p.iter().any(|x| x.starts_with(e)), "no problem starting {e:?} in {p:#?}");
+        assert!(
+            p.iter().any(|x| x.starts_with(e)),
+            "no problem starting {e:?} in {p:#?}"
+        );
     }
     let err = Session::open(&dir).unwrap_err().to_string();
     assert!(err.contains(&format!("{} problem(s)", p.len())), "{err}");
@@ -307,10 +415,16 @@ fn several_problems_are_all_reported() {
 fn not_a_session_and_unlisted_files() {
     let (_tmp, dir) = session_dir();
     fs::create_dir(&dir).unwrap();
-    assert!(matches!(Session::open(&dir), Err(SessionError::NoManifest { .. })));
+    assert!(matches!(
+        Session::open(&dir),
+        Err(SessionError::NoManifest { .. })
+    ));
     let missing = dir.join("nope");
     let err = Session::open(&missing).unwrap_err();
-    assert!(matches!(&err, SessionError::Io { source, .. } if source.kind() == ErrorKind::NotFound), "{err:?}");
+    assert!(
+        matches!(&err, SessionError::Io { source, .. } if source.kind() == ErrorKind::NotFound),
+        "{err:?}"
+    );
     fs::remove_dir(&dir).unwrap();
     write_session(&dir, 2, 2);
     fs::write(dir.join("notes.txt"), b"x").unwrap();
@@ -326,30 +440,88 @@ fn writer_refuses_bad_shots_without_writing() {
     let mut w = SessionWriter::create(&dir, &rig(2), "s").unwrap();
     let small = DepthImage::new(16, 12);
     let good = depth(0, 0);
-    let err = w.add_shot(&[ShotFrame { camera: 1, depth: &small, color: None, timestamp_ns: 1 }]).unwrap_err();
-    assert_eq!(err.to_string(), "shot 0: camera 1: depth frame size 16x12 differs from the camera's 32x24");
-    let err = w.add_shot(&[ShotFrame { camera: 5, depth: &good, color: None, timestamp_ns: 1 }]).unwrap_err();
+    let err = w
+        .add_shot(&[ShotFrame {
+            camera: 1,
+            depth: &small,
+            color: None,
+            timestamp_ns: 1,
+        }])
+        .unwrap_err();
+    assert_eq!(
+        err.to_string(),
+        "shot 0: camera 1: depth frame size 16x12 differs from the camera's 32x24"
+    );
+    let err = w
+        .add_shot(&[ShotFrame {
+            camera: 5,
+            depth: &good,
+            color: None,
+            timestamp_ns: 1,
+        }])
+        .unwrap_err();
     assert_eq!(err.to_string(), "shot 0: camera 5 is not in the rig");
-    let f = ShotFrame { camera: 0, depth: &good, color: None, timestamp_ns: 10 };
-    assert!(w.add_shot(&[f, f]).unwrap_err().to_string().contains("camera 0 appears twice"));
-    assert!(matches!(w.add_shot(&[]), Err(SessionError::BadShot { shot: 0, .. })));
-    assert_eq!(fs::read_dir(dir.join("cam0")).unwrap().count() + fs::read_dir(dir.join("cam1")).unwrap().count(), 0);
+    let f = ShotFrame {
+        camera: 0,
+        depth: &good,
+        color: None,
+        timestamp_ns: 10,
+    };
+    assert!(
+        w.add_shot(&[f, f])
+            .unwrap_err()
+            .to_string()
+            .contains("camera 0 appears twice")
+    );
+    assert!(matches!(
+        w.add_shot(&[]),
+        Err(SessionError::BadShot { shot: 0, .. })
+    ));
+    assert_eq!(
+        fs::read_dir(dir.join("cam0")).unwrap().count()
+            + fs::read_dir(dir.join("cam1")).unwrap().count(),
+        0
+    );
     w.add_shot(&[f]).unwrap();
-    let err = w.add_shot(&[ShotFrame { timestamp_ns: 10, ..f }]).unwrap_err();
-    assert_eq!(err.to_string(), "shot 1: camera 0: timestamp_ns 10 is not after its previous frame's 10");
+    let err = w
+        .add_shot(&[ShotFrame {
+            timestamp_ns: 10,
+            ..f
+        }])
+        .unwrap_err();
+    assert_eq!(
+        err.to_string(),
+        "shot 1: camera 0: timestamp_ns 10 is not after its previous frame's 10"
+    );
     assert_eq!(err.class(), ErrorClass::BadInput);
-    w.add_camera_event(CameraEvent { camera: 1, kind: CameraEventKind::Disconnected, at_shot: 1, at_ns: 11 }).unwrap();
-    let m = w.finish(SessionStatus::Interrupted { reason: "camera 1 lost".into() }).unwrap();
+    w.add_camera_event(CameraEvent {
+        camera: 1,
+        kind: CameraEventKind::Disconnected,
+        at_shot: 1,
+        at_ns: 11,
+    })
+    .unwrap();
+    let m = w
+        .finish(SessionStatus::Interrupted {
+            reason: "camera 1 lost".into(),
+        })
+        .unwrap();
     let s = Session::open(&dir).unwrap();
     assert_eq!(s.manifest(), &m);
     assert_eq!(s.manifest().camera_events.len(), 1);
     // A second session cannot be written into the same folder.
-    assert!(matches!(SessionWriter::create(&dir, &rig(2), "again"), Err(SessionError::AlreadyExists { .. })));
+    assert!(matches!(
+        SessionWriter::create(&dir, &rig(2), "again"),
+        Err(SessionError::AlreadyExists { .. })
+    ));
     let mut bad = rig(2);
     bad.cameras[1].id = 0;
     let other = dir.with_file_name("OTHER");
     let err = SessionWriter::create(&other, &bad, "x").unwrap_err();
-    assert_eq!(err.to_string(), "rig: rig.cameras[1].id: camera id 0 appears twice");
+    assert_eq!(
+        err.to_string(),
+        "rig: rig.cameras[1].id: camera id 0 appears twice"
+    );
     assert!(!other.exists());
 }
 
@@ -364,10 +536,18 @@ fn failed_frame_write_keeps_previous_state_and_writer_goes_on() {
     let (d0, d1, d2) = (depth(2, 0), depth(2, 1), depth(2, 2));
     let frames: Vec<ShotFrame<'_>> = [(0u16, &d0), (1, &d1), (2, &d2)]
         .iter()
-        .map(|&(c, d)| ShotFrame { camera: c, depth: d, color: None, timestamp_ns: timestamp(2, c) })
+        .map(|&(c, d)| ShotFrame {
+            camera: c,
+            depth: d,
+            color: None,
+            timestamp_ns: timestamp(2, c),
+        })
         .collect();
     let err = w.add_shot(&frames).unwrap_err();
-    assert!(matches!(&err, SessionError::Io { path, source } if source.kind() == ErrorKind::StorageFull && path.ends_with("cam1/000002.depth.png")), "{err:?}");
+    assert!(
+        matches!(&err, SessionError::Io { path, source } if source.kind() == ErrorKind::StorageFull && path.ends_with("cam1/000002.depth.png")),
+        "{err:?}"
+    );
     assert_eq!(err.class(), ErrorClass::Runtime);
     let s = Session::open(&dir).unwrap();
     assert_eq!(s.shot_count(), 2);
@@ -393,13 +573,32 @@ fn failed_manifest_write_keeps_previous_state_and_poisons_writer() {
     add_shots(&mut w, 2, 0..1);
     let (d0, d1) = (depth(1, 0), depth(1, 1));
     let frames = [
-        ShotFrame { camera: 0, depth: &d0, color: None, timestamp_ns: timestamp(1, 0) },
-        ShotFrame { camera: 1, depth: &d1, color: None, timestamp_ns: timestamp(1, 1) },
+        ShotFrame {
+            camera: 0,
+            depth: &d0,
+            color: None,
+            timestamp_ns: timestamp(1, 0),
+        },
+        ShotFrame {
+            camera: 1,
+            depth: &d1,
+            color: None,
+            timestamp_ns: timestamp(1, 1),
+        },
     ];
     let err = w.add_shot(&frames).unwrap_err();
-    assert!(matches!(&err, SessionError::Io { path, .. } if path.ends_with("session.json")), "{err:?}");
-    assert!(matches!(w.add_shot(&frames), Err(SessionError::Poisoned { .. })));
-    assert!(matches!(w.finish(SessionStatus::Complete), Err(SessionError::Poisoned { .. })));
+    assert!(
+        matches!(&err, SessionError::Io { path, .. } if path.ends_with("session.json")),
+        "{err:?}"
+    );
+    assert!(matches!(
+        w.add_shot(&frames),
+        Err(SessionError::Poisoned { .. })
+    ));
+    assert!(matches!(
+        w.finish(SessionStatus::Complete),
+        Err(SessionError::Poisoned { .. })
+    ));
     let s = Session::open(&dir).unwrap();
     assert_eq!(s.shot_count(), 1);
     assert_eq!(s.manifest().status, SessionStatus::Recording);

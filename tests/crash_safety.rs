@@ -1,0 +1,235 @@
+//! Crash safety of the session writer: a child process writing a session is
+//! killed with SIGKILL at seeded random moments; after every kill the
+//! reader must find a valid session (or none yet, if the kill came before
+//! the first manifest), and every frame it lists must read back bit-exact.
+//!
+//! The child is this very test binary, re-executed to run only
+//! `crash_child_writer_helper` with `SCANBOOTH_CRASH_CHILD=<dir>` set.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use scanbooth::calib::{BoothVolume, Camera, Floor, Rig, SensorModel};
+use scanbooth::io::depth_png::{ColorImage, DepthImage};
+use scanbooth::io::session::{Session, SessionError, SessionStatus, SessionWriter, ShotFrame};
+
+const CHILD_DIR_VAR: &str = "SCANBOOTH_CRASH_CHILD";
+const CHILD_CAMS_VAR: &str = "SCANBOOTH_CRASH_CAMS";
+const W: u32 = 64;
+const H: u32 = 48;
+
+/// splitmix64: the seeded generator of these tests.
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    fn below(&mut self, n: u64) -> u64 {
+        self.next() % n
+    }
+}
+
+fn rig(n: u16) -> Rig {
+    let camera = |id: u16| Camera {
+        id,
+        device: String::new(),
+        serial: format!("SN{id}"),
+        width: W,
+        height: H,
+        fx: 60.0,
+        fy: 60.0,
+        cx: 32.0,
+        cy: 24.0,
+        distortion: None,
+        depth_scale: 1000.0,
+        depth_min: 0.3,
+        depth_max: 4.0,
+        camera_to_world: [
+            [1.0, 0.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0, 1.0],
+            [0.0, 0.0, 1.0, -1.5],
+            [0.0, 0.0, 0.0, 1.0],
+        ],
+        sensor: SensorModel::default(),
+    };
+    Rig {
+        version: 1,
+        name: "crash rig".to_string(),
+        volume: BoothVolume {
+            min: [-1.0, 0.0, -1.0],
+            max: [1.0, 2.2, 1.0],
+        },
+        floor: Floor {
+            height: 0.0,
+            tolerance: 0.01,
+        },
+        cameras: (0..n).map(camera).collect(),
+    }
+}
+
+/// The deterministic depth frame of (shot, camera).
+fn depth(shot: usize, cam: u16) -> DepthImage {
+    let mut rng = Rng(0xD0 ^ ((shot as u64) << 20) ^ u64::from(cam));
+    DepthImage::from_data(W, H, (0..W * H).map(|_| rng.next() as u16).collect())
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The deterministic colour frame of (shot, camera 0).
+fn color(shot: usize) -> ColorImage {
+    let mut rng = Rng(0xC0 ^ ((shot as u64) << 20));
+    ColorImage::from_rgb(W, H, (0..W * H * 3).map(|_| rng.next() as u8).collect())
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn timestamp(shot: usize, cam: u16) -> u64 {
+    5_000_000 + shot as u64 * 33_000_000 + u64::from(cam)
+}
+
+/// Writes shots `0..shots` (colour on camera 0) into a new session at `dir`.
+fn write_shots(dir: &Path, cams: u16, shots: usize) -> SessionWriter {
+    let mut w = SessionWriter::create(dir, &rig(cams), "crash").unwrap_or_else(|e| panic!("{e}"));
+    for s in 0..shots {
+        let depths: Vec<DepthImage> = (0..cams).map(|c| depth(s, c)).collect();
+        let col = color(s);
+        let frames: Vec<ShotFrame<'_>> = depths
+            .iter()
+            .zip(0u16..)
+            .map(|(d, c)| ShotFrame {
+                camera: c,
+                depth: d,
+                color: (c == 0).then_some(&col),
+                timestamp_ns: timestamp(s, c),
+            })
+            .collect();
+        assert_eq!(w.add_shot(&frames).unwrap_or_else(|e| panic!("{e}")), s);
+    }
+    w
+}
+
+/// Opens `dir` and checks every listed frame against its regenerated
+/// original; returns the session (or `None` if no manifest exists yet).
+fn check_session(dir: &Path, cams: u16) -> Option<Session> {
+    let s = match Session::open(dir) {
+        Ok(s) => s,
+        Err(SessionError::NoManifest { .. }) => return None,
+        Err(SessionError::Io { source, .. }) if source.kind() == std::io::ErrorKind::NotFound => {
+            return None;
+        }
+        Err(e) => panic!("torn session after kill: {e}"),
+    };
+    assert_eq!(s.manifest().cameras, (0..cams).collect::<Vec<_>>());
+    for shot in 0..s.shot_count() {
+        assert!(s.manifest().shots[shot].complete);
+        for cam in 0..cams {
+            assert_eq!(
+                s.frame(shot, cam).unwrap_or_else(|e| panic!("{e}")),
+                depth(shot, cam),
+                "shot {shot} cam {cam}"
+            );
+            assert_eq!(
+                s.frame_entry(shot, cam).map(|f| f.timestamp_ns),
+                Some(timestamp(shot, cam))
+            );
+        }
+        assert_eq!(
+            s.color(shot, 0).unwrap_or_else(|e| panic!("{e}")),
+            Some(color(shot))
+        );
+    }
+    Some(s)
+}
+
+/// In helper mode (env var set by the parent) this is the child writer: it
+/// writes shots until killed. Otherwise it is an ordinary test: 3 shots
+/// written and read back bit-exact.
+#[test]
+fn crash_child_writer_helper() {
+    if let Ok(dir) = std::env::var(CHILD_DIR_VAR) {
+        let cams: u16 = std::env::var(CHILD_CAMS_VAR)
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(3);
+        // Far more shots than fit before the parent's kill.
+        let w = write_shots(Path::new(&dir), cams, 10_000);
+        w.finish(SessionStatus::Complete)
+            .unwrap_or_else(|e| panic!("{e}"));
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("s");
+    let m = write_shots(&dir, 4, 3)
+        .finish(SessionStatus::Complete)
+        .unwrap();
+    let s = check_session(&dir, 4).unwrap();
+    assert_eq!((s.shot_count(), s.manifest()), (3, &m));
+}
+
+#[test]
+fn sigkill_at_random_points_never_tears_a_session() {
+    const KILLS: usize = 100;
+    let exe = std::env::current_exe().unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let mut rng = Rng(0x5EED);
+    let (mut none_yet, mut with_shots, mut total_shots, mut temp_left, mut unlisted_left) =
+        (0, 0, 0, 0, 0);
+    let start = Instant::now();
+    for kill in 0..KILLS {
+        let cams = 2 + rng.below(5) as u16;
+        let delay = Duration::from_micros(rng.below(50_000));
+        let dir = tmp.path().join(format!("kill{kill:02}"));
+        let mut child = Command::new(&exe)
+            .args([
+                "crash_child_writer_helper",
+                "--exact",
+                "--nocapture",
+                "--test-threads=1",
+            ])
+            .env(CHILD_DIR_VAR, &dir)
+            .env(CHILD_CAMS_VAR, cams.to_string())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        if kill % 2 == 1 {
+            // Odd kills count the delay from the first manifest, so that on a
+            // slow machine kills still land while shots are being written.
+            let appeared = Instant::now();
+            while !dir.join("session.json").exists() && appeared.elapsed() < Duration::from_secs(5)
+            {
+                std::thread::sleep(Duration::from_micros(200));
+            }
+        }
+        std::thread::sleep(delay);
+        child.kill().unwrap(); // SIGKILL
+        let status = child.wait().unwrap();
+        assert!(
+            !status.success(),
+            "kill {kill}: the child finished before it was killed; raise its shot count"
+        );
+        match check_session(&dir, cams) {
+            None => none_yet += 1,
+            Some(s) => {
+                with_shots += usize::from(s.shot_count() > 0);
+                total_shots += s.shot_count();
+                temp_left += s.temp_files();
+                unlisted_left += s.unlisted_files();
+            }
+        }
+    }
+    eprintln!(
+        "crash safety: {KILLS} kills in {:.1} s: {none_yet} before the first manifest, {with_shots} with shots \
+         ({total_shots} shots verified bit-exact), {temp_left} torn temp files and {unlisted_left} \
+         unacknowledged frames left by kills mid-write (all ignored by the reader)",
+        start.elapsed().as_secs_f64()
+    );
+    // The kills must have landed while shots were being written, not only at start-up.
+    assert!(
+        with_shots >= KILLS / 10,
+        "only {with_shots} of {KILLS} kills came after a shot was written"
+    );
+}
