@@ -1,10 +1,11 @@
 //! Criterion benchmark: encode and decode of a 640×480 16-bit depth PNG.
 //!
-//! Uses the real frame `../shared/realdata/person-depth.png` when present,
-//! else a synthetic seeded gradient with noise of the same size.
+//! Frames: the real `../shared/realdata/person-depth.png` when present, and
+//! a synthetic seeded frame (wall, nearer body blob, noise, 5 % holes).
 
 use std::hint::black_box;
 use std::path::PathBuf;
+use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use scanbooth::io::depth_png::{DepthImage, decode_depth_png, encode_depth_png, read_depth_png};
@@ -45,33 +46,41 @@ fn synthetic_frame(seed: u64) -> DepthImage {
     img
 }
 
-fn frame() -> (DepthImage, &'static str) {
+/// The real frame if the shared data is there, and always the synthetic one.
+fn frames() -> Vec<(DepthImage, &'static str)> {
     let path =
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/realdata/person-depth.png");
+    let mut frames = Vec::new();
     match read_depth_png(&path) {
-        Ok(img) => (img, "person-depth.png"),
-        Err(_) => (synthetic_frame(7), "synthetic"),
+        Ok(img) => frames.push((img, "person-depth")),
+        Err(e) => eprintln!("depth_png bench: real frame not used: {e}"),
     }
+    frames.push((synthetic_frame(7), "synthetic"));
+    frames
 }
 
 fn bench_depth_png(c: &mut Criterion) {
-    let (img, name) = frame();
-    let png = match encode_depth_png(&img) {
-        Ok(p) => p,
-        Err(e) => panic!("encoding the benchmark frame failed: {e}"),
-    };
-    eprintln!(
-        "depth_png bench frame: {name} {}x{}, {} bytes encoded",
-        img.width,
-        img.height,
-        png.len()
-    );
-    c.bench_function(&format!("depth_png/encode_640x480 ({name})"), |b| {
-        b.iter(|| encode_depth_png(black_box(&img)))
-    });
-    c.bench_function(&format!("depth_png/decode_640x480 ({name})"), |b| {
-        b.iter(|| decode_depth_png(black_box(&png), "bench"))
-    });
+    let mut group = c.benchmark_group("depth_png");
+    group.measurement_time(Duration::from_secs(8));
+    for (img, name) in frames() {
+        let png = match encode_depth_png(&img) {
+            Ok(p) => p,
+            Err(e) => panic!("encoding the benchmark frame failed: {e}"),
+        };
+        eprintln!(
+            "depth_png bench frame {name}: {}x{}, {} bytes encoded",
+            img.width,
+            img.height,
+            png.len()
+        );
+        group.bench_function(format!("encode_640x480/{name}"), |b| {
+            b.iter(|| encode_depth_png(black_box(&img)))
+        });
+        group.bench_function(format!("decode_640x480/{name}"), |b| {
+            b.iter(|| decode_depth_png(black_box(&png), "bench"))
+        });
+    }
+    group.finish();
 }
 
 criterion_group!(benches, bench_depth_png);
