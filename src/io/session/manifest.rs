@@ -92,9 +92,11 @@ pub struct ColorEntry {
     pub crc32: u32,
 }
 
-/// State of the session as a whole.
+/// State of the session as a whole. JSON: `{"state": "recording"}`,
+/// `{"state": "complete"}`, `{"state": "interrupted", "reason": "…"}`,
+/// `{"state": "failed", "reason": "…"}`; any other field is an error.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(tag = "state", rename_all = "snake_case", deny_unknown_fields)]
+#[serde(try_from = "StatusRepr", into = "StatusRepr")]
 pub enum SessionStatus {
     /// The writer is (or was, if it crashed) still adding shots. Every
     /// listed shot is nevertheless complete on disk.
@@ -111,6 +113,55 @@ pub enum SessionStatus {
         /// Why.
         reason: String,
     },
+}
+
+/// The JSON form of [`SessionStatus`] (serde ignores `deny_unknown_fields`
+/// on unit variants of internally tagged enums, hence this strict struct).
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StatusRepr {
+    state: StatusState,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    reason: Option<String>,
+}
+
+#[derive(Clone, Copy, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum StatusState {
+    Recording,
+    Complete,
+    Interrupted,
+    Failed,
+}
+
+impl TryFrom<StatusRepr> for SessionStatus {
+    type Error = String;
+    fn try_from(r: StatusRepr) -> Result<SessionStatus, String> {
+        match (r.state, r.reason) {
+            (StatusState::Recording, None) => Ok(SessionStatus::Recording),
+            (StatusState::Complete, None) => Ok(SessionStatus::Complete),
+            (StatusState::Interrupted, Some(reason)) => Ok(SessionStatus::Interrupted { reason }),
+            (StatusState::Failed, Some(reason)) => Ok(SessionStatus::Failed { reason }),
+            (StatusState::Recording | StatusState::Complete, Some(_)) => {
+                Err("status.reason: only `interrupted` and `failed` have a reason".to_string())
+            }
+            (StatusState::Interrupted | StatusState::Failed, None) => {
+                Err("status.reason: missing (required for `interrupted` and `failed`)".to_string())
+            }
+        }
+    }
+}
+
+impl From<SessionStatus> for StatusRepr {
+    fn from(s: SessionStatus) -> StatusRepr {
+        let (state, reason) = match s {
+            SessionStatus::Recording => (StatusState::Recording, None),
+            SessionStatus::Complete => (StatusState::Complete, None),
+            SessionStatus::Interrupted { reason } => (StatusState::Interrupted, Some(reason)),
+            SessionStatus::Failed { reason } => (StatusState::Failed, Some(reason)),
+        };
+        StatusRepr { state, reason }
+    }
 }
 
 /// Something that happened to a camera during recording.
@@ -188,4 +239,54 @@ pub fn parse_manifest(bytes: &[u8], file: &str) -> Result<Manifest, SessionError
         });
     }
     serde_json::from_slice(bytes).map_err(bad)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn status_json_shape() {
+        let s = SessionStatus::Failed {
+            reason: "disk full".into(),
+        };
+        assert_eq!(
+            serde_json::to_string(&s).unwrap(),
+            r#"{"state":"failed","reason":"disk full"}"#
+        );
+        assert_eq!(
+            serde_json::from_str::<SessionStatus>(r#"{"state":"recording"}"#).unwrap(),
+            SessionStatus::Recording
+        );
+        assert!(
+            serde_json::from_str::<SessionStatus>(r#"{"state":"complete","extra":1}"#).is_err()
+        );
+        assert!(serde_json::from_str::<SessionStatus>(r#"{"state":"paused"}"#).is_err());
+        assert!(serde_json::from_str::<SessionStatus>(r#"{"state":"failed"}"#).is_err());
+        assert!(
+            serde_json::from_str::<SessionStatus>(r#"{"state":"complete","reason":"x"}"#).is_err()
+        );
+    }
+
+    #[test]
+    fn version_is_checked_before_the_schema() {
+        let err = parse_manifest(
+            br#"{"format":"scanbooth-session","format_version":3,"new":true}"#,
+            "m.json",
+        );
+        assert!(
+            matches!(&err, Err(SessionError::UnsupportedVersion { found, supported: 1, .. }) if found == "3"),
+            "{err:?}"
+        );
+        let err = parse_manifest(br#"{"format_version":1}"#, "m.json");
+        assert!(
+            matches!(&err, Err(SessionError::WrongFormat { found, .. }) if found == "missing"),
+            "{err:?}"
+        );
+        let err = parse_manifest(b"{", "m.json");
+        assert!(
+            matches!(&err, Err(SessionError::Manifest { file, .. }) if file == "m.json"),
+            "{err:?}"
+        );
+    }
 }
