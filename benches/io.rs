@@ -110,9 +110,9 @@ fn obj_base_sized(c: &mut Criterion) {
     g.finish();
 }
 
-// DEPTH PNG: the 16-bit depth PNG benchmark (640×480 encode and decode, see
-// DESIGN §7) goes here as `fn depth_png(c: &mut Criterion)`, added to the
-// `criterion_group!` list below, by whoever writes `io`'s depth PNG module.
+// The depth PNG benchmark is benches/depth_png.rs.
+
+criterion_group!` list below, by whoever writes `io`'s depth PNG module.
 
 criterion_group!(benches, ply_mesh, ply_cloud, obj_base_sized);
 criterion_main!(benches);

@@ -32,6 +32,8 @@
 pub mod calib;
 pub mod error;
 pub mod geom;
+pub mod inspect;
 pub mod io;
+pub mod synth;
 
 pub use error::ErrorClass;

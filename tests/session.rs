@@ -520,7 +520,7 @@ fn writer_refuses_bad_shots_without_writing() {
     let err = SessionWriter::create(&other, &bad, "x").unwrap_err();
     assert_eq!(
         err.to_string(),
-        "rig: rig.cameras[1].id: camera id 0 appears twice"
+        "rig: rig.cameras[1].id: duplicate camera id 0: cameras[0] has the same id; ids must be unique"
     );
     assert!(!other.exists());
 }

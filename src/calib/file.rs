@@ -16,10 +16,14 @@ impl Rig {
     /// fields); a rig that parses but breaks validation rules gives
     /// [`CalibError::Invalid`] with every problem.
     pub fn from_json_str(text: &str, source: &str) -> Result<Rig, CalibError> {
-        let rig: Rig = parse_json(text, source)?;
-        let problems = rig.validate();
+        parse_json::<Rig>(text, source)?.validated(source)
+    }
+
+    /// `Ok(self)` when valid, else every problem as [`CalibError::Invalid`].
+    fn validated(self, source: &str) -> Result<Rig, CalibError> {
+        let problems = self.validate();
         if problems.is_empty() {
-            Ok(rig)
+            Ok(self)
         } else {
             Err(CalibError::Invalid {
                 source_name: source.to_string(),
@@ -30,11 +34,18 @@ impl Rig {
 
     /// Reads, parses and validates a rig file.
     pub fn load(path: &Path) -> Result<Rig, CalibError> {
+        Rig::load_unvalidated(path)?.validated(&path.display().to_string())
+    }
+
+    /// Reads and parses a rig file (unknown fields are still refused) without
+    /// validating it, for tools that report every problem themselves
+    /// (`scanbooth info`, `calib check`): call [`Rig::validate`] next.
+    pub fn load_unvalidated(path: &Path) -> Result<Rig, CalibError> {
         let text = fs::read_to_string(path).map_err(|source| CalibError::Io {
             path: path.to_path_buf(),
             source,
         })?;
-        Rig::from_json_str(&text, &path.display().to_string())
+        parse_json(&text, &path.display().to_string())
     }
 
     /// The rig as pretty-printed JSON (two-space indent, trailing newline), the

@@ -18,7 +18,7 @@ pub use aabb::Aabb;
 pub use cloud::PointCloud;
 pub use kdtree::{KdTree, Neighbour};
 pub use mesh::TriMesh;
-pub use transform::RigidTransform;
+pub use transform::{RIGID_TOLERANCE, RigidTransform, orthonormality_error};
 
 /// Errors of the geometry types: inconsistent attribute lengths, bad indices,
 /// matrices that are not rigid transforms.

@@ -82,3 +82,14 @@ pub struct ReadOptions {
     /// is an error naming how many there are).
     pub allow_non_finite: bool,
 }
+
+impl PlyEncoding {
+    /// The name used in a PLY header's `format` line.
+    pub fn name(self) -> &'static str {
+        match self {
+            PlyEncoding::Ascii => "ascii",
+            PlyEncoding::BinaryLittleEndian => "binary_little_endian",
+            PlyEncoding::BinaryBigEndian => "binary_big_endian",
+        }
+    }
+}

@@ -241,6 +241,19 @@ pub fn parse_manifest(bytes: &[u8], file: &str) -> Result<Manifest, SessionError
     serde_json::from_slice(bytes).map_err(bad)
 }
 
+impl std::fmt::Display for SessionStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SessionStatus::Recording => {
+                f.write_str("recording (not finished: the capture may have been killed)")
+            }
+            SessionStatus::Complete => f.write_str("complete"),
+            SessionStatus::Interrupted { reason } => write!(f, "interrupted: {reason}"),
+            SessionStatus::Failed { reason } => write!(f, "failed: {reason}"),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

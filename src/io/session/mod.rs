@@ -49,7 +49,7 @@ pub use manifest::{
     MANIFEST_FILE, Manifest, SessionStatus, Shot, camera_dir, color_file, depth_file,
     parse_manifest,
 };
-pub use reader::Session;
+pub use reader::{Session, SessionReport};
 pub use time::{now_rfc3339_utc, rfc3339_utc};
 pub use writer::{SessionWriter, ShotFrame};
 

@@ -9,6 +9,20 @@ use super::validate::{frame_problems, manifest_problems};
 use crate::io::atomic::TEMP_SUFFIX;
 use crate::io::depth_png::{ColorImage, DepthImage, decode_color_png, decode_depth_png};
 
+/// What [`Session::inspect`] found: the manifest as written and every
+/// problem (empty for a valid session).
+#[derive(Debug, Clone)]
+pub struct SessionReport {
+    /// The parsed manifest.
+    pub manifest: Manifest,
+    /// Every validation problem, each naming its file or field.
+    pub problems: Vec<String>,
+    /// Files not listed in the manifest (see [`Session::unlisted_files`]).
+    pub unlisted_files: usize,
+    /// Leftover `*.tmp` files (see [`Session::temp_files`]).
+    pub temp_files: usize,
+}
+
 /// A validated session folder.
 #[derive(Debug, Clone)]
 pub struct Session {
@@ -36,7 +50,15 @@ impl Session {
         Session::open_inner(dir, false)
     }
 
-    fn open_inner(dir: &Path, verify: bool) -> Result<Session, SessionError> {
+    /// Reads and checks `dir` like [`Session::open`] but returns the
+    /// problems instead of failing on them, for tools that report a session
+    /// as it is (`scanbooth info`). Errors only when there is no readable
+    /// manifest at all.
+    pub fn inspect(dir: &Path) -> Result<SessionReport, SessionError> {
+        Session::check(dir, true)
+    }
+
+    fn check(dir: &Path, verify: bool) -> Result<SessionReport, SessionError> {
         let path = dir.join(MANIFEST_FILE);
         let bytes = match std::fs::read(&path) {
             Ok(b) => b,
@@ -52,18 +74,28 @@ impl Session {
         if verify {
             problems.extend(frame_problems(dir, &manifest));
         }
-        if !problems.is_empty() {
-            return Err(SessionError::Invalid {
-                path: dir.to_path_buf(),
-                problems,
-            });
-        }
         let (unlisted_files, temp_files) = count_unlisted(dir, &manifest)?;
-        Ok(Session {
-            dir: dir.to_path_buf(),
+        Ok(SessionReport {
             manifest,
+            problems,
             unlisted_files,
             temp_files,
+        })
+    }
+
+    fn open_inner(dir: &Path, verify: bool) -> Result<Session, SessionError> {
+        let report = Session::check(dir, verify)?;
+        if !report.problems.is_empty() {
+            return Err(SessionError::Invalid {
+                path: dir.to_path_buf(),
+                problems: report.problems,
+            });
+        }
+        Ok(Session {
+            dir: dir.to_path_buf(),
+            manifest: report.manifest,
+            unlisted_files: report.unlisted_files,
+            temp_files: report.temp_files,
             verified: verify,
         })
     }

@@ -10,38 +10,13 @@ use super::manifest::{FrameEntry, Manifest};
 use crate::calib::Rig;
 use crate::io::depth_png::{decode_color_png, decode_depth_png};
 
-/// Problems of the rig copy that would make the session unreadable.
-///
-/// LEAD: single call site to wire to `Rig::validate` after the calib merge
-/// (map each `CalibProblem` to a string prefixed `rig: `). For now it checks
-/// only what the session reader itself relies on.
+/// Problems of the rig copy: every problem [`Rig::validate`] finds, its
+/// field given as a path inside the manifest (`rig.cameras[1].id: …`).
 pub(super) fn rig_problems(rig: &Rig) -> Vec<String> {
-    let mut problems = Vec::new();
-    let mut seen = BTreeSet::new();
-    for (i, cam) in rig.cameras.iter().enumerate() {
-        if !seen.insert(cam.id) {
-            problems.push(format!(
-                "rig.cameras[{i}].id: camera id {} appears twice",
-                cam.id
-            ));
-        }
-        if cam.width == 0 || cam.height == 0 {
-            problems.push(format!(
-                "rig.cameras[{i}]: size {}x{} must be positive",
-                cam.width, cam.height
-            ));
-        }
-        if !(cam.depth_scale.is_finite() && cam.depth_scale > 0.0) {
-            problems.push(format!(
-                "rig.cameras[{i}].depth_scale: {} must be positive",
-                cam.depth_scale
-            ));
-        }
-    }
-    if rig.cameras.is_empty() {
-        problems.push("rig.cameras: no cameras".to_string());
-    }
-    problems
+    rig.validate()
+        .iter()
+        .map(|p| format!("rig.{}: {}", p.field, p.message))
+        .collect()
 }
 
 /// A relative, `/`-separated path that stays inside the session folder.

@@ -1,0 +1,208 @@
+//! The binary's contract: commands, output, exit codes (0 ok, 1 runtime, 2 bad input/usage).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_scanbooth"))
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn run(args: &[&str]) -> Output {
+    bin().args(args).output().expect("binary runs")
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("scanbooth-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn help_lists_only_working_commands() {
+    let o = run(&["--help"]);
+    assert_eq!(o.status.code(), Some(0));
+    let text = stdout(&o);
+    let commands: Vec<&str> = text
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next())
+        .collect();
+    assert_eq!(commands, ["info", "calib", "help"], "{text}");
+}
+
+#[test]
+fn bad_usage_exits_2() {
+    let o = run(&["info"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("<PATH>"), "{}", stderr(&o));
+    let o = run(&["frobnicate"]);
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn info_on_the_default_rig() {
+    let rig = root().join("calib/booth6.json");
+    let o = run(&["info", rig.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}{}", stdout(&o), stderr(&o));
+    let text = stdout(&o);
+    assert!(text.contains("6 cameras"), "{text}");
+    assert!(text.contains("problems    none"), "{text}");
+
+    let o = run(&["info", "--json", rig.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["kind"], "rig");
+    assert_eq!(v["cameras"].as_array().unwrap().len(), 6);
+    assert_eq!(v["cameras"][0]["resolution"][0], 640);
+}
+
+#[test]
+fn calib_check_names_camera_and_field_and_exits_2() {
+    let dir = temp_dir("calib-check");
+    let text = std::fs::read_to_string(root().join("calib/booth6.json")).unwrap();
+    let mut rig: serde_json::Value = serde_json::from_str(&text).unwrap();
+    rig["cameras"][2]["fx"] = serde_json::json!(-1.0);
+    let bad = dir.join("bad.json");
+    std::fs::write(&bad, serde_json::to_string_pretty(&rig).unwrap()).unwrap();
+    let o = run(&["calib", "check", bad.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let out = stdout(&o);
+    assert!(out.contains("NOT valid"), "{out}");
+    assert!(out.contains("fx"), "{out}");
+    assert!(
+        out.contains(&format!("{}", rig["cameras"][2]["id"])),
+        "{out}"
+    );
+
+    // A typo'd field is refused at parse time, naming the field.
+    let typo = text.replacen("\"depth_scale\"", "\"depth_scal\"", 1);
+    let bad = dir.join("typo.json");
+    std::fs::write(&bad, typo).unwrap();
+    let o = run(&["calib", "check", bad.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("depth_scal"), "{}", stderr(&o));
+
+    let good = root().join("calib/booth6-320x240.json");
+    let o = run(&["calib", "check", good.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stdout(&o));
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn info_on_a_missing_path_exits_2_and_names_it() {
+    let o = run(&["info", "/nonexistent/scan.ply"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("/nonexistent/scan.ply"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+fn write_square_ply(path: &Path) {
+    let text = "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n\
+                element face 1\nproperty list uchar int vertex_indices\nend_header\n\
+                0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1 2 3\n";
+    std::fs::write(path, text).unwrap();
+}
+
+#[test]
+fn info_on_ply_obj_and_depth_png() {
+    let dir = temp_dir("kinds");
+    let ply = dir.join("square.ply");
+    write_square_ply(&ply);
+    let o = run(&["info", "--json", ply.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["kind"], "ply");
+    assert_eq!(v["vertices"], 4);
+    assert_eq!(v["triangles"], 2);
+    assert_eq!(v["polygons_triangulated"], 1);
+
+    let obj = dir.join("tri.obj");
+    std::fs::write(&obj, "v 0 0 0\nv 1 0 0\nv 0 1 0\ng body\nf 1 2 3\n").unwrap();
+    let o = run(&["info", "--json", obj.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["kind"], "obj");
+    assert_eq!(v["groups"][0]["name"], "body");
+    assert_eq!(v["groups"][0]["triangles"], 1);
+
+    // A truncated PLY is bad input naming the file.
+    let trunc = dir.join("trunc.ply");
+    let mut bytes = std::fs::read(&ply).unwrap();
+    bytes.truncate(bytes.len() - 12);
+    std::fs::write(&trunc, bytes).unwrap();
+    let o = run(&["info", trunc.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("trunc.ply"), "{}", stderr(&o));
+
+    let png = root().join("../shared/realdata/person-depth.png");
+    assert!(png.exists(), "shared real data missing: {}", png.display());
+    let o = run(&["info", "--json", png.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["kind"], "depth_png");
+    assert_eq!(v["width"], 640);
+    assert_eq!(v["height"], 480);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn info_on_the_committed_session_fixture() {
+    let session = root().join("fixtures/sessions/tiny");
+    let o = run(&["info", "--json", session.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}{}", stdout(&o), stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["kind"], "session");
+    assert_eq!(v["cameras"].as_array().unwrap().len(), 6);
+    assert_eq!(v["shots"], 2);
+    assert_eq!(v["complete_shots"], 2);
+    assert_eq!(v["frames"], 12);
+    assert_eq!(v["problems"].as_array().unwrap().len(), 0);
+}
+
+#[test]
+fn info_on_a_session_with_a_missing_frame_lists_it_and_exits_2() {
+    let src = root().join("fixtures/sessions/tiny");
+    let dir = temp_dir("missing-frame");
+    copy_dir(&src, &dir);
+    let victim = dir.join("cam3/000001.depth.png");
+    std::fs::remove_file(&victim).unwrap();
+    let o = run(&["info", dir.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stdout(&o));
+    assert!(
+        stdout(&o).contains("cam3/000001.depth.png"),
+        "{}",
+        stdout(&o)
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+fn copy_dir(src: &Path, dst: &Path) {
+    std::fs::create_dir_all(dst).unwrap();
+    for e in std::fs::read_dir(src).unwrap() {
+        let e = e.unwrap();
+        let to = dst.join(e.file_name());
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &to);
+        } else {
+            std::fs::copy(e.path(), &to).unwrap();
+        }
+    }
+}
