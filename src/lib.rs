@@ -29,7 +29,9 @@
 #![warn(missing_docs)]
 #![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used))]
 
+pub mod body;
 pub mod calib;
+pub mod depth;
 pub mod error;
 pub mod geom;
 pub mod inspect;

@@ -1,0 +1,16 @@
+//! The body: MakeHuman template, shape synthesis (macro and detail targets),
+//! skeleton from the rig files, skinning (LBS, DQS).
+//!
+//! Frames and units: the template is in metres, +Y up, the customer facing
+//! +Z (MakeHuman's base mesh converted from decimetres). Bone frames map bone
+//! space to world (`bone_to_world`); their inverses are the paper's `M_j`.
+
+pub mod assets;
+pub mod macros;
+pub mod rig;
+pub mod shape;
+pub mod skeleton;
+pub mod skinning;
+pub mod target;
+pub mod template;
+pub mod weights;

@@ -1,0 +1,1 @@
+//! Depth processing (being written).
