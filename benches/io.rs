@@ -112,7 +112,5 @@ fn obj_base_sized(c: &mut Criterion) {
 
 // The depth PNG benchmark is benches/depth_png.rs.
 
-criterion_group!` list below, by whoever writes `io`'s depth PNG module.
-
 criterion_group!(benches, ply_mesh, ply_cloud, obj_base_sized);
 criterion_main!(benches);
