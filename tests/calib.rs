@@ -1,6 +1,9 @@
 //! Rig calibration: shipped files, validation rules, bad input, Open3D import,
 //! booth coverage, round trips and malformed-input robustness.
 
+mod common;
+use common::SplitMix;
+use common::realdata;
 use glam::DVec3;
 use scanbooth::calib::booth::{SHIPPED_RIGS, booth6};
 use scanbooth::calib::open3d::{parse_pinhole_intrinsic, read_pinhole_intrinsic};
@@ -12,17 +15,6 @@ use std::path::{Path, PathBuf};
 
 fn repo(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
-}
-
-/// The shared real data folder (`../shared/realdata`); the file must exist.
-fn realdata(rel: &str) -> PathBuf {
-    let path = repo("../shared/realdata").join(rel);
-    assert!(
-        path.is_file(),
-        "shared real data file {} is missing: the Open3D import tests need ../shared/realdata next to the repository",
-        path.display()
-    );
-    path
 }
 
 fn problems_of(rig: &Rig) -> Vec<(ProblemKind, Option<u16>, String)> {
@@ -721,21 +713,6 @@ fn sensor_block_may_be_omitted_and_defaults_to_ideal() {
 
 // -------------------------------------------------- malformed input, no panic
 
-/// SplitMix64: a tiny seeded generator for the robustness test.
-struct SplitMix(u64);
-impl SplitMix {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n as u64) as usize
-    }
-}
-
 #[test]
 fn random_bytes_and_mutated_rigs_never_panic() {
     let good = booth6(640, 480).to_json_pretty().unwrap();
@@ -761,7 +738,7 @@ fn random_bytes_and_mutated_rigs_never_panic() {
     // Random byte strings, some starting like JSON.
     for i in 0..1500 {
         let len = rng.below(200);
-        let mut bytes: Vec<u8> = (0..len).map(|_| rng.next() as u8).collect();
+        let mut bytes: Vec<u8> = (0..len).map(|_| rng.next_u64() as u8).collect();
         if i % 2 == 0 {
             bytes.insert(0, b'{');
         }

@@ -6,6 +6,8 @@
 //! The child is this very test binary, re-executed to run only
 //! `crash_child_writer_helper` with `SCANBOOTH_CRASH_CHILD=<dir>` set.
 
+mod common;
+use common::SplitMix as Rng;
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -18,21 +20,6 @@ const CHILD_DIR_VAR: &str = "SCANBOOTH_CRASH_CHILD";
 const CHILD_CAMS_VAR: &str = "SCANBOOTH_CRASH_CAMS";
 const W: u32 = 64;
 const H: u32 = 48;
-
-/// splitmix64: the seeded generator of these tests.
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn below(&mut self, n: u64) -> u64 {
-        self.next() % n
-    }
-}
 
 fn rig(n: u16) -> Rig {
     let camera = |id: u16| Camera {
@@ -75,14 +62,14 @@ fn rig(n: u16) -> Rig {
 /// The deterministic depth frame of (shot, camera).
 fn depth(shot: usize, cam: u16) -> DepthImage {
     let mut rng = Rng(0xD0 ^ ((shot as u64) << 20) ^ u64::from(cam));
-    DepthImage::from_data(W, H, (0..W * H).map(|_| rng.next() as u16).collect())
+    DepthImage::from_data(W, H, (0..W * H).map(|_| rng.next_u64() as u16).collect())
         .unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// The deterministic colour frame of (shot, camera 0).
 fn color(shot: usize) -> ColorImage {
     let mut rng = Rng(0xC0 ^ ((shot as u64) << 20));
-    ColorImage::from_rgb(W, H, (0..W * H * 3).map(|_| rng.next() as u8).collect())
+    ColorImage::from_rgb(W, H, (0..W * H * 3).map(|_| rng.next_u64() as u8).collect())
         .unwrap_or_else(|e| panic!("{e}"))
 }
 
@@ -180,7 +167,7 @@ fn sigkill_at_random_points_never_tears_a_session() {
     let start = Instant::now();
     for kill in 0..KILLS {
         let cams = 2 + rng.below(5) as u16;
-        let delay = Duration::from_micros(rng.below(50_000));
+        let delay = Duration::from_micros(rng.below(50_000) as u64);
         let dir = tmp.path().join(format!("kill{kill:02}"));
         let mut child = Command::new(&exe)
             .args([

@@ -1,8 +1,10 @@
 //! 16-bit depth PNG codec: exact round trip, real sensor files, refusal of
 //! every other PNG type, no panic on garbage.
 
+mod common;
+use common::SplitMix as Rng;
+use common::realdata;
 use std::os::unix::fs::PermissionsExt;
-use std::path::PathBuf;
 
 use image::codecs::png::PngEncoder;
 use image::{ExtendedColorType, ImageEncoder};
@@ -11,33 +13,6 @@ use scanbooth::io::depth_png::{
     ColorImage, DepthImage, DepthPngError, MAX_PIXELS, decode_color_png, decode_depth_png,
     encode_color_png, encode_depth_png, read_depth_png, write_depth_png,
 };
-
-/// splitmix64: the seeded generator of these tests.
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn below(&mut self, n: u64) -> u64 {
-        self.next() % n
-    }
-}
-
-fn realdata(name: &str) -> PathBuf {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/realdata")
-        .join(name);
-    assert!(
-        path.is_file(),
-        "real test data missing: {} (shared/realdata must sit beside the repo)",
-        path.display()
-    );
-    path
-}
 
 /// A PNG of any colour type made with the `image` encoder directly.
 fn png_of(raw: &[u8], w: u32, h: u32, color: ExtendedColorType) -> Vec<u8> {
@@ -54,7 +29,7 @@ fn round_trip_is_exact_for_all_65536_values() {
     let mut data: Vec<u16> = (0..=u16::MAX).collect();
     let mut rng = Rng(42);
     for i in (1..data.len()).rev() {
-        data.swap(i, rng.below(i as u64 + 1) as usize);
+        data.swap(i, rng.below(i + 1));
     }
     let img = DepthImage::from_data(256, 256, data).unwrap();
     let back = decode_depth_png(&encode_depth_png(&img).unwrap(), "mem").unwrap();
@@ -68,7 +43,7 @@ fn round_trip_is_exact_for_all_65536_values() {
 fn round_trip_odd_sizes() {
     let mut rng = Rng(7);
     for &(w, h) in &[(1u32, 1u32), (641, 3), (3, 481), (64, 48)] {
-        let data = (0..w * h).map(|_| rng.next() as u16).collect();
+        let data = (0..w * h).map(|_| rng.next_u64() as u16).collect();
         let img = DepthImage::from_data(w, h, data).unwrap();
         assert_eq!(
             decode_depth_png(&encode_depth_png(&img).unwrap(), "mem").unwrap(),
@@ -243,7 +218,7 @@ fn write_depth_png_is_private_and_exact() {
 #[test]
 fn colour_round_trip_is_exact() {
     let mut rng = Rng(3);
-    let rgb = (0..5 * 4 * 3).map(|_| rng.next() as u8).collect();
+    let rgb = (0..5 * 4 * 3).map(|_| rng.next_u64() as u8).collect();
     let img = ColorImage::from_rgb(5, 4, rgb).unwrap();
     assert_eq!(
         decode_color_png(&encode_color_png(&img).unwrap(), "c").unwrap(),
@@ -283,7 +258,7 @@ fn random_and_mutated_bytes_never_panic() {
     for case in 0..4000 {
         let bytes: Vec<u8> = if case < 2000 {
             let len = rng.below(200) as usize;
-            let mut b: Vec<u8> = (0..len).map(|_| rng.next() as u8).collect();
+            let mut b: Vec<u8> = (0..len).map(|_| rng.next_u64() as u8).collect();
             if case % 2 == 0 && len >= 8 {
                 b[..8].copy_from_slice(&valid[..8]); // get past the signature check
             }
@@ -291,11 +266,11 @@ fn random_and_mutated_bytes_never_panic() {
         } else {
             let mut b = valid.clone();
             for _ in 0..1 + rng.below(4) {
-                let i = rng.below(b.len() as u64) as usize;
-                b[i] = rng.next() as u8;
+                let i = rng.below(b.len());
+                b[i] = rng.next_u64() as u8;
             }
             if case % 3 == 0 {
-                b.truncate(rng.below(b.len() as u64) as usize);
+                b.truncate(rng.below(b.len()));
             }
             b
         };

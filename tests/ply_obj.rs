@@ -1,5 +1,7 @@
 //! PLY and OBJ readers/writers: hand-written files in every encoding, exact
 //! round trips, the bad inputs, and a seeded fuzz that must not panic.
+mod common;
+use common::SplitMix as Rng;
 use glam::Vec3;
 use scanbooth::ErrorClass;
 use scanbooth::error::Classify;
@@ -10,24 +12,6 @@ use scanbooth::io::ply::{
     parse_ply_with, read_ply, write_cloud_ply, write_mesh_ply,
 };
 use std::path::PathBuf;
-
-/// SplitMix64, seeded.
-struct Rng(u64);
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next_u64() % n as u64) as usize
-    }
-    fn f32(&mut self) -> f32 {
-        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
-    }
-}
 
 /// A unique temporary folder, removed on drop.
 struct TempDir(PathBuf);

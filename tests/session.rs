@@ -1,6 +1,8 @@
 //! Session folder: writer/reader round trip, permissions, every bad input
 //! the reader must name, injected write failures, no panic on garbage.
 
+mod common;
+use common::SplitMix as Rng;
 use std::fs;
 use std::io::ErrorKind;
 use std::os::unix::fs::PermissionsExt;
@@ -14,21 +16,6 @@ use scanbooth::io::session::{
     CameraEvent, CameraEventKind, MANIFEST_FILE, Manifest, Session, SessionError, SessionStatus,
     SessionWriter, ShotFrame, parse_manifest,
 };
-
-/// splitmix64: the seeded generator of these tests.
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn below(&mut self, n: u64) -> u64 {
-        self.next() % n
-    }
-}
 
 const W: u32 = 32;
 const H: u32 = 24;
@@ -91,7 +78,7 @@ fn depth(shot: usize, cam: u16) -> DepthImage {
 
 fn color(shot: usize, cam: u16) -> ColorImage {
     let mut rng = Rng(0xC0 + ((shot as u64) << 16 | u64::from(cam)));
-    ColorImage::from_rgb(W, H, (0..W * H * 3).map(|_| rng.next() as u8).collect()).unwrap()
+    ColorImage::from_rgb(W, H, (0..W * H * 3).map(|_| rng.next_u64() as u8).collect()).unwrap()
 }
 
 fn timestamp(shot: usize, cam: u16) -> u64 {
@@ -615,16 +602,16 @@ fn random_and_mutated_manifests_never_panic() {
     let mut parsed = 0;
     for case in 0..3000 {
         let bytes: Vec<u8> = if case < 1000 {
-            (0..rng.below(300)).map(|_| rng.next() as u8).collect()
+            (0..rng.below(300)).map(|_| rng.next_u64() as u8).collect()
         } else {
             let mut b = valid.clone();
             for _ in 0..1 + rng.below(3) {
-                let i = rng.below(b.len() as u64) as usize;
+                let i = rng.below(b.len());
                 // Mostly digits and JSON punctuation, so many mutants still parse.
                 b[i] = b"0123456789-.,:\"{}[]ex \x00\xff"[rng.below(24) as usize];
             }
             if case % 5 == 0 {
-                b.truncate(rng.below(b.len() as u64) as usize);
+                b.truncate(rng.below(b.len()));
             }
             b
         };
