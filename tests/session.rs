@@ -608,7 +608,7 @@ fn random_and_mutated_manifests_never_panic() {
             for _ in 0..1 + rng.below(3) {
                 let i = rng.below(b.len());
                 // Mostly digits and JSON punctuation, so many mutants still parse.
-                b[i] = b"0123456789-.,:\"{}[]ex \x00\xff"[rng.below(24) as usize];
+                b[i] = b"0123456789-.,:\"{}[]ex \x00\xff"[rng.below(24)];
             }
             if case % 5 == 0 {
                 b.truncate(rng.below(b.len()));
