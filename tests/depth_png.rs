@@ -257,7 +257,7 @@ fn random_and_mutated_bytes_never_panic() {
     let mut outcomes = [0usize; 2]; // [ok, err]
     for case in 0..4000 {
         let bytes: Vec<u8> = if case < 2000 {
-            let len = rng.below(200) as usize;
+            let len = rng.below(200);
             let mut b: Vec<u8> = (0..len).map(|_| rng.next_u64() as u8).collect();
             if case % 2 == 0 && len >= 8 {
                 b[..8].copy_from_slice(&valid[..8]); // get past the signature check
