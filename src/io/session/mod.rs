@@ -23,7 +23,7 @@
 //! #   "volume":{"min":[-1,0,-1],"max":[1,2,1]},"floor":{"height":0,"tolerance":0.01},
 //! #   "cameras":[{"id":0,"device":"","serial":"s0","width":4,"height":3,"fx":1,"fy":1,"cx":2,
 //! #   "cy":1.5,"depth_scale":1000,"depth_min":0.2,"depth_max":4,
-//! #   "camera_to_world":[[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}]}"#)?;
+//! #   "camera_to_world":[[1,0,0,0],[0,1,0,1],[0,0,1,-2],[0,0,0,1]]}]}"#)?;
 //! let tmp = tempfile::tempdir()?;
 //! let dir = tmp.path().join("session-1");
 //! let mut writer = SessionWriter::create(&dir, &rig, "session-1")?;
