@@ -65,7 +65,12 @@ fn template_counts_and_index_maps() {
     // 13378 quads, fan-triangulated.
     assert_eq!(t.body_triangles().len(), 26756);
     // The body vertices are exactly the full indices 0..13380.
-    assert!(t.body_to_full().iter().enumerate().all(|(b, &f)| b as u32 == f));
+    assert!(
+        t.body_to_full()
+            .iter()
+            .enumerate()
+            .all(|(b, &f)| b as u32 == f)
+    );
     assert_eq!(t.full_to_body()[13379], Some(13379));
     assert_eq!(t.full_to_body()[13380], None);
     let joints: Vec<&str> = t
@@ -96,7 +101,10 @@ fn template_is_closed_consistently_oriented_and_outward() {
         .filter(|(a, b)| !directed.contains_key(&(*b, *a)))
         .count();
     assert_eq!(boundary, 0, "boundary edges");
-    assert!(directed.values().all(|&c| c == 1), "an edge used twice in one direction");
+    assert!(
+        directed.values().all(|&c| c == 1),
+        "an edge used twice in one direction"
+    );
     // Outward normals: the divergence-theorem volume is positive.
     let volume: f64 = mesh
         .triangles
@@ -112,10 +120,16 @@ fn template_is_closed_consistently_oriented_and_outward() {
 #[test]
 fn template_units_orientation_and_default_stature() {
     let s = shaper();
-    let (lo, hi) = s.template().body_y_range(s.template().full_positions()).unwrap();
+    let (lo, hi) = s
+        .template()
+        .body_y_range(s.template().full_positions())
+        .unwrap();
     // MakeHuman's base mesh is centred near the origin: soles about -0.82 m,
     // crown about +0.85 m.
-    assert!((-0.9..-0.75).contains(&lo) && (0.78..0.92).contains(&hi), "y {lo}..{hi}");
+    assert!(
+        (-0.9..-0.75).contains(&lo) && (0.78..0.92).contains(&hi),
+        "y {lo}..{hi}"
+    );
     let h = stature(&ShapeParams::default());
     assert!((1.5..2.0).contains(&h), "default stature {h} m");
     // Head up (+Y): the highest body vertex is near x = 0, the hands are not.
@@ -134,8 +148,16 @@ fn hand_written_gz_target_moves_the_known_vertex() {
     let t = Target::load_gz(&path).unwrap();
     let mut p = vec![Vec3::ONE; 8];
     t.apply(&mut p, 0.4);
-    assert!((p[5] - Vec3::new(1.04, 0.92, 1.02)).length() < 1e-6, "{:?}", p[5]);
-    assert!((p[7] - Vec3::new(1.0, 1.0, 1.12)).length() < 1e-6, "{:?}", p[7]);
+    assert!(
+        (p[5] - Vec3::new(1.04, 0.92, 1.02)).length() < 1e-6,
+        "{:?}",
+        p[5]
+    );
+    assert!(
+        (p[7] - Vec3::new(1.0, 1.0, 1.12)).length() < 1e-6,
+        "{:?}",
+        p[7]
+    );
     assert_eq!(p[6], Vec3::ONE);
     // Through the cache by its relative name.
     let cache = TargetCache::new(Assets::at(dir.path()), 8);
@@ -150,7 +172,10 @@ fn malformed_target_line_names_file_and_line() {
     write_gz(&path, "0 1 2 3\n1 2 3 4\n2 1.0 oops 3\n");
     let e = Target::load_gz(&path).unwrap_err();
     let msg = e.to_string();
-    assert!(msg.contains("bad.target.gz:3:") && msg.contains("dy `oops`"), "{msg}");
+    assert!(
+        msg.contains("bad.target.gz:3:") && msg.contains("dy `oops`"),
+        "{msg}"
+    );
     assert!(matches!(e, BodyError::TargetParse { line: 3, .. }));
 }
 
@@ -163,7 +188,10 @@ fn out_of_range_target_index_is_an_error_at_load() {
     );
     let cache = TargetCache::new(Assets::at(dir.path()), 19158);
     let msg = cache.get("x/far").unwrap_err().to_string();
-    assert!(msg.contains("far.target.gz:2") && msg.contains("19158"), "{msg}");
+    assert!(
+        msg.contains("far.target.gz:2") && msg.contains("19158"),
+        "{msg}"
+    );
     assert!(cache.is_empty());
     let msg = cache.get("x/none").unwrap_err().to_string();
     assert!(msg.contains("none.target.gz"), "{msg}");
@@ -195,7 +223,12 @@ fn macro_json_agrees_with_the_rule() {
 fn macro_weights_at_all_corners() {
     let a = assets();
     for gender in [0.0, 1.0] {
-        for (age, age_label) in [(0.0, "baby"), (0.1875, "child"), (0.5, "young"), (1.0, "old")] {
+        for (age, age_label) in [
+            (0.0, "baby"),
+            (0.1875, "child"),
+            (0.5, "young"),
+            (1.0, "old"),
+        ] {
             for (muscle, ml) in [(0.0, "min"), (0.5, "average"), (1.0, "max")] {
                 for (weight, wl) in [(0.0, "min"), (0.5, "average"), (1.0, "max")] {
                     for height in [0.0, 0.5, 1.0] {
@@ -312,7 +345,9 @@ fn default_body_is_base_plus_default_macro_targets() {
     let list = MacroParams::default().target_weights().unwrap();
     assert_eq!(list.len(), 8);
     for (rel, w) in &list {
-        Target::load_gz(&a.target(rel)).unwrap().apply(&mut want, *w);
+        Target::load_gz(&a.target(rel))
+            .unwrap()
+            .apply(&mut want, *w);
     }
     let max_diff = got
         .iter()
@@ -372,7 +407,10 @@ fn detail_modifiers_apply_the_signed_side() {
         assert!(names.iter().any(|x| x == n), "missing {n}");
     }
     let base = s.shape(&ShapeParams::default()).unwrap();
-    for (value, file) in [(0.6, "torso/torso-scale-vert-incr"), (-0.3, "torso/torso-scale-vert-decr")] {
+    for (value, file) in [
+        (0.6, "torso/torso-scale-vert-incr"),
+        (-0.3, "torso/torso-scale-vert-decr"),
+    ] {
         let got = s
             .shape(&ShapeParams {
                 details: vec![("torso/torso-scale-vert-decr|incr".into(), value)],
@@ -380,8 +418,14 @@ fn detail_modifiers_apply_the_signed_side() {
             })
             .unwrap();
         let mut want = base.clone();
-        Target::load_gz(&a.target(file)).unwrap().apply(&mut want, value.abs());
-        let d = got.iter().zip(&want).map(|(g, w)| (*g - *w).length()).fold(0.0f32, f32::max);
+        Target::load_gz(&a.target(file))
+            .unwrap()
+            .apply(&mut want, value.abs());
+        let d = got
+            .iter()
+            .zip(&want)
+            .map(|(g, w)| (*g - *w).length())
+            .fold(0.0f32, f32::max);
         assert!(d < 1e-6, "{file}: {d}");
     }
     let bad = |name: &str, v: f32| {

@@ -77,6 +77,9 @@ impl MacroVariable {
     /// callers validate first). The weights are ≥ 0 and sum to 1.
     pub fn weights(&self, value: f64) -> Vec<f64> {
         let n = self.anchors.len();
+        if n < 2 {
+            return vec![1.0; n];
+        }
         let mut w = vec![0.0; n];
         let v = value.clamp(0.0, 1.0);
         // The part [a_k, a_{k+1}] holding v (the last part holds v = 1).
@@ -84,10 +87,7 @@ impl MacroVariable {
             .anchors
             .windows(2)
             .position(|p| v < p[1])
-            .unwrap_or(n.saturating_sub(2));
-        if n < 2 {
-            return vec![1.0; n];
-        }
+            .unwrap_or(n - 2);
         let (lo, hi) = (self.anchors[k], self.anchors[k + 1]);
         let t = (v - lo) / (hi - lo);
         w[k] = 1.0 - t;
@@ -343,7 +343,10 @@ pub fn check_macro_json(text: &str, source: &str) -> Result<(), BodyError> {
             )));
         }
         for (k, part) in parts.iter().enumerate() {
-            let field = |f: &str| part.get(f).ok_or_else(|| err(format!("`{path}[{k}].{f}` missing")));
+            let field = |f: &str| {
+                part.get(f)
+                    .ok_or_else(|| err(format!("`{path}[{k}].{f}` missing")))
+            };
             let text_field = |f: &str| {
                 field(f)?
                     .as_str()
@@ -410,7 +413,12 @@ mod tests {
             height: f32::NAN,
             ..Default::default()
         };
-        assert!(p.target_weights().unwrap_err().to_string().contains("`height`"));
+        assert!(
+            p.target_weights()
+                .unwrap_err()
+                .to_string()
+                .contains("`height`")
+        );
         let p = MacroParams {
             african: 0.0,
             asian: 0.0,
@@ -426,8 +434,14 @@ mod tests {
         // 6 race targets (3 races × 2 genders, young) + 2 universal.
         assert_eq!(w.len(), 8, "{w:?}");
         assert!((w["macrodetails/caucasian-male-young"] - 1.0 / 6.0).abs() < 1e-7);
-        assert_eq!(w["macrodetails/universal-female-young-averagemuscle-averageweight"], 0.5);
-        assert_eq!(w["macrodetails/universal-male-young-averagemuscle-averageweight"], 0.5);
+        assert_eq!(
+            w["macrodetails/universal-female-young-averagemuscle-averageweight"],
+            0.5
+        );
+        assert_eq!(
+            w["macrodetails/universal-male-young-averagemuscle-averageweight"],
+            0.5
+        );
     }
 
     #[test]
@@ -439,14 +453,22 @@ mod tests {
         assert_eq!(age_value(25.0).unwrap(), 0.5);
         assert!((age_value(10.0).unwrap() - 0.1875).abs() < 1e-7);
         assert!((age_value(57.5).unwrap() - 0.75).abs() < 1e-7);
-        assert!(age_value(0.5).unwrap_err().to_string().contains("0.5 years"));
+        assert!(
+            age_value(0.5)
+                .unwrap_err()
+                .to_string()
+                .contains("0.5 years")
+        );
     }
 
     #[test]
     fn macro_json_mismatch_is_reported_with_path() {
         let bad = r#"{"macrotargets": {"gender": {"parts": [{"lowest": -0.01, "highest": 1.01, "low": "male", "high": "female"}]}}}"#;
         let msg = check_macro_json(bad, "m.json").unwrap_err().to_string();
-        assert!(msg.contains("m.json") && msg.contains("macrotargets.gender.parts[0].low"), "{msg}");
+        assert!(
+            msg.contains("m.json") && msg.contains("macrotargets.gender.parts[0].low"),
+            "{msg}"
+        );
         let msg = check_macro_json("{}", "m.json").unwrap_err().to_string();
         assert!(msg.contains("macrotargets.gender.parts"), "{msg}");
     }

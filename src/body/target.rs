@@ -244,7 +244,11 @@ mod tests {
         let mut p = vec![Vec3::ZERO, Vec3::new(1.0, 1.0, 1.0)];
         t.apply(&mut p, 0.5);
         assert_eq!(p[0], Vec3::ZERO);
-        assert!((p[1] - Vec3::new(1.1, 1.0, 0.8)).length() < 1e-6, "{:?}", p[1]);
+        assert!(
+            (p[1] - Vec3::new(1.1, 1.0, 0.8)).length() < 1e-6,
+            "{:?}",
+            p[1]
+        );
     }
 
     #[test]
@@ -270,7 +274,10 @@ mod tests {
         let t = Target::parse("0 1 1 1\n7 1 1 1\n", "far.target").unwrap();
         assert!(t.validate(8).is_ok());
         let msg = t.validate(7).unwrap_err().to_string();
-        assert!(msg.contains("far.target:2") && msg.contains("index 7"), "{msg}");
+        assert!(
+            msg.contains("far.target:2") && msg.contains("index 7"),
+            "{msg}"
+        );
         // Applying to a too-short mesh skips the index instead of panicking.
         let mut p = vec![Vec3::ZERO; 2];
         t.apply(&mut p, 1.0);

@@ -226,7 +226,10 @@ mod tests {
         assert_eq!(t.full_vertex_count(), 5);
         assert_eq!(t.body_vertex_count(), 4);
         assert_eq!(t.body_to_full(), &[1, 2, 3, 4]);
-        assert_eq!(t.full_to_body(), &[None, Some(0), Some(1), Some(2), Some(3)]);
+        assert_eq!(
+            t.full_to_body(),
+            &[None, Some(0), Some(1), Some(2), Some(3)]
+        );
         assert_eq!(t.body_triangles(), &[[0, 1, 2], [0, 2, 3]]);
         assert_eq!(t.full_positions()[2], Vec3::new(1.0, 0.0, 0.0));
         assert_eq!(t.group_vertices("joint-x"), Some(&[0u32, 1, 2][..]));
