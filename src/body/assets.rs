@@ -126,13 +126,19 @@ impl Assets {
                 v
             }
         };
-        for dir in &candidates {
-            let assets = Assets::at(dir);
-            if assets.base_obj().is_file() {
-                return Ok(assets);
-            }
+        Assets::find(candidates)
+    }
+
+    /// The first of `candidates` holding `3dobjs/base.obj`; the error lists
+    /// them all.
+    pub fn find(candidates: Vec<PathBuf>) -> Result<Assets, BodyError> {
+        match candidates
+            .iter()
+            .find(|d| Assets::at(d.as_path()).base_obj().is_file())
+        {
+            Some(dir) => Ok(Assets::at(dir.clone())),
+            None => Err(BodyError::MissingAssets { tried: candidates }),
         }
-        Err(BodyError::MissingAssets { tried: candidates })
     }
 
     /// The asset folder at `root` (not checked: reading a file reports what
@@ -209,6 +215,19 @@ mod tests {
             a.weights_json("default"),
             PathBuf::from("/x/rigs/standard/weights.default.json")
         );
+    }
+
+    #[test]
+    fn find_takes_the_first_folder_with_base_obj() {
+        let empty = std::env::temp_dir().join("scanbooth-no-assets-here");
+        let full = std::env::temp_dir().join(format!("scanbooth-assets-{}", std::process::id()));
+        std::fs::create_dir_all(full.join("3dobjs")).unwrap();
+        std::fs::write(full.join("3dobjs/base.obj"), "v 0 0 0\n").unwrap();
+        let found = Assets::find(vec![empty.clone(), full.clone()]).unwrap();
+        assert_eq!(found.root(), full.as_path());
+        let msg = Assets::find(vec![empty.clone()]).unwrap_err().to_string();
+        assert!(msg.contains("scanbooth-no-assets-here"), "{msg}");
+        std::fs::remove_dir_all(&full).unwrap();
     }
 
     #[test]

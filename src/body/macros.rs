@@ -445,6 +445,23 @@ mod tests {
     }
 
     #[test]
+    fn race_values_are_normalised() {
+        let w = weights_of(&MacroParams {
+            african: 0.4,
+            asian: 0.0,
+            caucasian: 0.0,
+            gender: 1.0,
+            ..Default::default()
+        });
+        assert_eq!(w["macrodetails/african-male-young"], 1.0);
+        assert!(
+            !w.keys()
+                .any(|k| k.contains("asian") || k.contains("caucasian"))
+        );
+        assert_eq!(w.len(), 2, "{w:?}");
+    }
+
+    #[test]
     fn age_years_mapping() {
         assert_eq!(age_years(0.0), 1.0);
         assert_eq!(age_years(0.1875), 10.0);
