@@ -156,6 +156,15 @@ fn crash_child_writer_helper() {
     assert_eq!((s.shot_count(), s.manifest()), (3, &m));
 }
 
+/// Whether the session's manifest exists and lists at least one shot.
+fn manifest_lists_a_shot(dir: &std::path::Path) -> bool {
+    std::fs::read(dir.join("session.json"))
+        .ok()
+        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+        .and_then(|v| v["shots"].as_array().map(|a| !a.is_empty()))
+        .unwrap_or(false)
+}
+
 #[test]
 fn sigkill_at_random_points_never_tears_a_session() {
     const KILLS: usize = 100;
@@ -183,12 +192,13 @@ fn sigkill_at_random_points_never_tears_a_session() {
             .spawn()
             .unwrap();
         if kill % 2 == 1 {
-            // Odd kills count the delay from the first manifest, so that on a
-            // slow machine kills still land while shots are being written.
-            let appeared = Instant::now();
-            while !dir.join("session.json").exists() && appeared.elapsed() < Duration::from_secs(5)
-            {
-                std::thread::sleep(Duration::from_micros(200));
+            // Odd kills count the delay from the first acknowledged shot, so
+            // that on a slow or loaded machine kills still land while shots
+            // are being written (the manifest is replaced atomically, so a
+            // poll sees either the old or the new one).
+            let waiting = Instant::now();
+            while !manifest_lists_a_shot(&dir) && waiting.elapsed() < Duration::from_secs(10) {
+                std::thread::sleep(Duration::from_micros(500));
             }
         }
         std::thread::sleep(delay);
@@ -216,7 +226,7 @@ fn sigkill_at_random_points_never_tears_a_session() {
     );
     // The kills must have landed while shots were being written, not only at start-up.
     assert!(
-        with_shots >= KILLS / 10,
+        with_shots >= KILLS / 2,
         "only {with_shots} of {KILLS} kills came after a shot was written"
     );
 }
