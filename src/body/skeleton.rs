@@ -306,7 +306,7 @@ impl Skeleton {
             let head = joint(&def.head, "head")?;
             let tail = joint(&def.tail, "tail")?;
             let length = (tail - head).length();
-            if !(length > 1e-9) {
+            if length.is_nan() || length <= 1e-9 {
                 return Err(SkeletonError::ZeroLength {
                     file: rig.source.clone(),
                     bone: def.name.clone(),

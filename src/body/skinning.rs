@@ -126,8 +126,8 @@ fn dqs_blend(weights: &SkinWeights, dquats: &[DualQuat], i: usize) -> DualQuat {
         } else {
             inf.weight
         };
-        real = real + q.real * w;
-        dual = dual + q.dual * w;
+        real += q.real * w;
+        dual += q.dual * w;
     }
     DualQuat { real, dual }
 }
