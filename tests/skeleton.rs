@@ -505,3 +505,129 @@ fn elbow_and_knee_bend_about_local_x() {
         }
     }
 }
+
+/// Oracle for the documented FK formula: `P_root = T·B_root·R_root`,
+/// `P_j = P_parent · (B_parent⁻¹ · B_j) · R_j`, `G_j = P_j · B_j⁻¹`, evaluated
+/// literally, against `Skeleton::pose` (which uses the equivalent form
+/// `G_j = G_parent · B_j R_j B_j⁻¹`). Also: posed frames stay rigid and bone
+/// lengths are kept.
+#[test]
+fn fk_matches_the_literal_formula_and_keeps_lengths() {
+    for r in [cmu(), default_rig()] {
+        let sk = &r.skeleton;
+        let pose = random_pose(sk.len(), 11, 1.2);
+        let posed = sk.pose(&pose).unwrap();
+        let shift = RigidTransform::new(glam::DMat3::IDENTITY, pose.root_translation);
+        let mut p_lit: Vec<RigidTransform> = Vec::new();
+        for (j, b) in sk.bones.iter().enumerate() {
+            let rot = RigidTransform::new(
+                glam::DMat3::from_quat(pose.local_rotations[j].normalize()),
+                DVec3::ZERO,
+            );
+            let p = match b.parent {
+                None => shift.compose(&b.bone_to_world).compose(&rot),
+                Some(par) => p_lit[par]
+                    .compose(
+                        &sk.bones[par]
+                            .bone_to_world
+                            .inverse()
+                            .compose(&b.bone_to_world),
+                    )
+                    .compose(&rot),
+            };
+            p_lit.push(p);
+            let g = p.compose(&b.bone_to_world.inverse());
+            assert!(close(&g, &posed.skinning[j], 1e-12), "{}", b.name);
+            assert!(close(&p, &posed.bone_to_world[j], 1e-12), "{}", b.name);
+            let m = posed.bone_to_world[j].rotation;
+            assert!(orthonormality_error(&m) < 1e-12);
+            let len = (posed.tails[j] - posed.heads[j]).length();
+            assert!((len - b.length).abs() < 1e-12, "{}", b.name);
+            // The stored rest offset is B_parent⁻¹ · B_j.
+            if let Some(par) = b.parent {
+                let off = sk.bones[par]
+                    .bone_to_world
+                    .inverse()
+                    .compose(&b.bone_to_world);
+                assert!(close(&off, &sk.rest_bone_to_parent[j], 1e-15));
+            }
+        }
+        // Heads of children whose rest head is the parent's tail stay there.
+        for (j, b) in sk.bones.iter().enumerate() {
+            if let Some(par) = b.parent
+                && (b.head - sk.bones[par].tail).length() < 1e-9
+            {
+                assert!(
+                    (posed.heads[j] - posed.tails[par]).length() < 1e-9,
+                    "{}",
+                    b.name
+                );
+            }
+        }
+    }
+}
+
+/// Max-abs-entry comparison of two rigid transforms (the rotation angle of
+/// `a⁻¹b` is imprecise near 0: acos).
+fn close(a: &RigidTransform, b: &RigidTransform, tol: f64) -> bool {
+    a.to_rows()
+        .iter()
+        .flatten()
+        .zip(b.to_rows().iter().flatten())
+        .all(|(x, y)| (x - y).abs() <= tol)
+}
+
+/// Left and right bones are mirror images (x → −x in our world): the mirror
+/// `S` maps the left frame's Y and Z axes onto the right's and its X axis
+/// onto minus the right's (Blender mirrors bones with opposite roll).
+#[test]
+fn left_and_right_frames_are_mirror_images() {
+    let s = |v: DVec3| DVec3::new(-v.x, v.y, v.z);
+    for (r, left, right) in [(cmu(), "Left", "Right"), (default_rig(), ".L", ".R")] {
+        let sk = &r.skeleton;
+        let (mut pairs, mut shared) = (0, 0);
+        for b in &sk.bones {
+            let Some(other) = (if r.rig.source.contains("cmu_mb") {
+                b.name
+                    .strip_prefix(left)
+                    .map(|rest| format!("{right}{rest}"))
+            } else {
+                b.name
+                    .strip_suffix(left)
+                    .map(|rest| format!("{rest}{right}"))
+            }) else {
+                continue;
+            };
+            let mi = sk.bone_index(&other).unwrap();
+            let m = &sk.bones[mi];
+            let (def_l, def_r) = (
+                &r.rig.bones[sk.bone_index(&b.name).unwrap()],
+                &r.rig.bones[mi],
+            );
+            // A joint both sides share (the tongue07 heads: one MEAN of two
+            // vertices) lies on the midline only as well as the mesh is
+            // symmetric (0.75 mm off for the tongue), which tilts these short
+            // bones: skip such pairs.
+            let off_midline = |same: bool, p: DVec3| same && p.x.abs() > 1e-5;
+            if off_midline(def_l.head == def_r.head, b.head)
+                || off_midline(def_l.tail == def_r.tail, b.tail)
+            {
+                shared += 1;
+                continue;
+            }
+            assert!((s(b.head) - m.head).length() < 1e-5, "{} head", b.name);
+            assert!((s(b.tail) - m.tail).length() < 1e-5, "{} tail", b.name);
+            let (a, c) = (b.bone_to_world.rotation, m.bone_to_world.rotation);
+            assert!((s(a.x_axis) + c.x_axis).length() < 1e-3, "{} x", b.name);
+            assert!((s(a.y_axis) - c.y_axis).length() < 1e-3, "{} y", b.name);
+            assert!((s(a.z_axis) - c.z_axis).length() < 1e-3, "{} z", b.name);
+            pairs += 1;
+        }
+        assert!(pairs >= 10, "{}: {pairs} pairs", r.rig.source);
+        assert!(shared <= 1, "{shared}");
+        eprintln!(
+            "{}: {pairs} mirrored pairs ({shared} skipped)",
+            r.rig.source
+        );
+    }
+}
