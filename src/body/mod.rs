@@ -7,6 +7,7 @@
 
 pub mod assets;
 pub mod macros;
+pub mod population;
 pub mod rig;
 pub mod shape;
 pub mod skeleton;
