@@ -287,16 +287,40 @@ fn clip_near(tri: &[DVec3; 3], out: &mut [DVec3; 4]) -> usize {
     n
 }
 
-/// Edge function of the directed edge `a → b` at `p`: positive when `p` is
-/// to the right of the edge in y-down screen coordinates (`(b − a) × (p − a)`),
+/// Edge function of the directed edge `a → b`: positive at points to the
+/// right of the edge in y-down screen coordinates (`(b − a) × (p − a)`),
 /// evaluated with the end points in lexicographic order so that `a → b` and
-/// `b → a` give exactly opposite values.
+/// `b → a` give exactly opposite values at every point.
+#[derive(Debug, Clone, Copy)]
+struct Edge {
+    lo: [f64; 2],
+    d: [f64; 2],
+    flip: bool,
+}
+
+impl Edge {
+    #[inline]
+    fn new(a: [f64; 2], b: [f64; 2]) -> Edge {
+        let flip = (a[0], a[1]) > (b[0], b[1]);
+        let (lo, hi) = if flip { (b, a) } else { (a, b) };
+        Edge {
+            lo,
+            d: [hi[0] - lo[0], hi[1] - lo[1]],
+            flip,
+        }
+    }
+
+    #[inline]
+    fn at(&self, px: f64, py: f64) -> f64 {
+        let e = self.d[0] * (py - self.lo[1]) - self.d[1] * (px - self.lo[0]);
+        if self.flip { -e } else { e }
+    }
+}
+
+/// [`Edge`] evaluated once.
 #[inline]
 fn edge(a: [f64; 2], b: [f64; 2], px: f64, py: f64) -> f64 {
-    let flip = (a[0], a[1]) > (b[0], b[1]);
-    let (lo, hi) = if flip { (b, a) } else { (a, b) };
-    let e = (hi[0] - lo[0]) * (py - lo[1]) - (hi[1] - lo[1]) * (px - lo[0]);
-    if flip { -e } else { e }
+    Edge::new(a, b).at(px, py)
 }
 
 /// Whether the directed edge `a → b` of a positively oriented triangle
@@ -362,8 +386,9 @@ impl Target {
         let v0 = min_y.ceil().max(0.0) as usize;
         let v1 = max_y.floor().min(h - 1.0) as usize;
         // Edge i is opposite vertex i: its function is vertex i's weight.
-        let edges = [(s[1], s[2]), (s[2], s[0]), (s[0], s[1])];
-        let top_left = edges.map(|(a, b)| is_top_left(a, b));
+        let ends = [(s[1], s[2]), (s[2], s[0]), (s[0], s[1])];
+        let top_left = ends.map(|(a, b)| is_top_left(a, b));
+        let edges = ends.map(|(a, b)| Edge::new(a, b));
         let inv_area = 1.0 / area;
         for v in v0..=v1 {
             let py = v as f64;
@@ -373,7 +398,7 @@ impl Target {
                 let mut weights = [0.0; 3];
                 let mut covered = true;
                 for i in 0..3 {
-                    let e = edge(edges[i].0, edges[i].1, px, py);
+                    let e = edges[i].at(px, py);
                     if e < 0.0 || (e == 0.0 && !top_left[i]) {
                         covered = false;
                         break;
