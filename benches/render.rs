@@ -22,7 +22,12 @@ use scanbooth::synth::sensor::simulate_rig;
 
 /// A standing-person proxy: torso-and-legs capsule, head, floor square.
 fn person_mesh() -> TriMesh {
-    let mut mesh = capsule(Vec3::new(0.0, 0.16, 0.0), Vec3::new(0.0, 1.30, 0.0), 0.16, 5);
+    let mut mesh = capsule(
+        Vec3::new(0.0, 0.16, 0.0),
+        Vec3::new(0.0, 1.30, 0.0),
+        0.16,
+        5,
+    );
     let parts = [
         icosphere(Vec3::new(0.0, 1.60, 0.0), 0.11, 4),
         TriMesh::new(

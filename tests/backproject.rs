@@ -54,16 +54,31 @@ fn primesense(depth_scale: f64) -> Camera {
     }
 }
 
-fn assert_matches_open3d(file: &str, depth_scale: f64, depth_trunc: f64, count: usize, centroid: [f64; 3]) {
+fn assert_matches_open3d(
+    file: &str,
+    depth_scale: f64,
+    depth_trunc: f64,
+    count: usize,
+    centroid: [f64; 3],
+) {
     let image = read_depth_png(&realdata(file)).unwrap();
     let camera = primesense(depth_scale);
     let view = backproject_with(&image, &camera, &BackprojectOptions::open3d(depth_trunc)).unwrap();
     assert_eq!(view.len(), count, "{file}: valid-pixel count");
-    assert_eq!(view.len() + view.skipped_zero + view.skipped_range, 640 * 480);
+    assert_eq!(
+        view.len() + view.skipped_zero + view.skipped_range,
+        640 * 480
+    );
     let c = view.centroid_camera().unwrap();
     let err = (c - DVec3::from_array(centroid)).abs().max_element();
-    eprintln!("{file}: {} points, centroid differs from Open3D by {err:e} m", view.len());
-    assert!(err < 1e-6, "{file}: centroid {c} vs Open3D {centroid:?}: {err:e} m");
+    eprintln!(
+        "{file}: {} points, centroid differs from Open3D by {err:e} m",
+        view.len()
+    );
+    assert!(
+        err < 1e-6,
+        "{file}: centroid {c} vs Open3D {centroid:?}: {err:e} m"
+    );
     // Every point carries its pixel, and sits on that pixel's ray.
     for i in (0..view.len()).step_by(997) {
         let (u, v) = view.pixel(i).unwrap();
@@ -89,7 +104,11 @@ fn person_depth_backprojects_as_open3d() {
         1000.0,
         3.0,
         256_497,
-        [-0.056287883654865319, -0.031708795608191745, 1.4399121523155807],
+        [
+            -0.056_287_883_654_865_32,
+            -0.031708795608191745,
+            1.4399121523155807,
+        ],
     );
 }
 
@@ -102,7 +121,11 @@ fn tum_depth_backprojects_as_open3d() {
         5000.0,
         1000.0,
         248_250,
-        [-0.0036466844250607981, -0.025822895826806958, 2.4771128240155069],
+        [
+            -0.003_646_684_425_060_798,
+            -0.025822895826806958,
+            2.477_112_824_015_507,
+        ],
     );
 }
 
@@ -119,7 +142,12 @@ fn default_range_is_the_cameras_and_truncation_is_exclusive() {
         .filter(|&&d| (1000..=2000).contains(&d))
         .count();
     assert_eq!(view.len(), inside);
-    assert!(view.points_camera.positions.iter().all(|p| (1.0..=2.0).contains(&p.z)));
+    assert!(
+        view.points_camera
+            .positions
+            .iter()
+            .all(|p| (1.0..=2.0).contains(&p.z))
+    );
     // Open3D drops z ≥ depth_trunc: pixels at exactly the truncation depth
     // (here the image's most frequent value) are dropped by `open3d(trunc)`
     // but kept by an inclusive range ending there.
@@ -127,17 +155,28 @@ fn default_range_is_the_cameras_and_truncation_is_exclusive() {
     for &d in &image.data {
         histogram[d as usize] += 1;
     }
-    let (mode, at_mode) = (1..65536).map(|d| (d, histogram[d])).max_by_key(|&(_, n)| n).unwrap();
+    let (mode, at_mode) = (1..65536)
+        .map(|d| (d, histogram[d]))
+        .max_by_key(|&(_, n)| n)
+        .unwrap();
     assert!(at_mode > 100, "{at_mode} pixels at {mode}");
     let trunc = mode as f64 / 1000.0;
-    let below = image.data.iter().filter(|&&d| d > 0 && usize::from(d) < mode).count();
+    let below = image
+        .data
+        .iter()
+        .filter(|&&d| d > 0 && usize::from(d) < mode)
+        .count();
     let o3d = backproject_with(&image, &camera, &BackprojectOptions::open3d(trunc)).unwrap();
     assert_eq!(o3d.len(), below);
-    let inclusive = backproject_with(&image, &camera, &BackprojectOptions::with_range(0.0, trunc)).unwrap();
+    let inclusive =
+        backproject_with(&image, &camera, &BackprojectOptions::with_range(0.0, trunc)).unwrap();
     assert_eq!(inclusive.len(), below + at_mode);
     // Pixel ids and camera ids carried along; to_world with the identity.
     assert_eq!(view.points_camera.camera_ids.as_ref().unwrap()[0], 3);
-    assert_eq!(view.to_world_for(&camera).unwrap().positions, view.points_camera.positions);
+    assert_eq!(
+        view.to_world_for(&camera).unwrap().positions,
+        view.points_camera.positions
+    );
 }
 
 #[test]
@@ -147,7 +186,10 @@ fn size_mismatch_and_bad_depth_scale_are_errors() {
     let err = backproject(&image, &camera).unwrap_err();
     assert!(matches!(err, DepthError::SizeMismatch { .. }));
     let text = err.to_string();
-    assert!(text.contains("320x240") && text.contains("640x480") && text.contains("camera 3"), "{text}");
+    assert!(
+        text.contains("320x240") && text.contains("640x480") && text.contains("camera 3"),
+        "{text}"
+    );
     let image = DepthImage::new(640, 480);
     for bad in [0.0, -1000.0, f64::NAN, f64::INFINITY] {
         let mut c = camera.clone();
@@ -158,7 +200,10 @@ fn size_mismatch_and_bad_depth_scale_are_errors() {
     let mut c = camera.clone();
     c.camera_to_world[1][1] = 0.5;
     let view = backproject(&image, &c).unwrap();
-    assert!(matches!(view.to_world_for(&c), Err(DepthError::NotRigid { camera: 3, .. })));
+    assert!(matches!(
+        view.to_world_for(&c),
+        Err(DepthError::NotRigid { camera: 3, .. })
+    ));
 }
 
 #[test]
@@ -186,7 +231,10 @@ fn distorted_projection_is_inverted_to_1e_6_m() {
         let (xd, yd) = distort_normalized(&distortion, known.x / known.z, known.y / known.z);
         let (u, v) = (camera.fx * xd + camera.cx, camera.fy * yd + camera.cy);
         let (pu, pv) = (u.round(), v.round());
-        assert!((0.0..640.0).contains(&pu) && (0.0..480.0).contains(&pv), "{u} {v}");
+        assert!(
+            (0.0..640.0).contains(&pu) && (0.0..480.0).contains(&pv),
+            "{u} {v}"
+        );
         camera.cx += pu - u;
         camera.cy += pv - v;
         let mut image = DepthImage::new(640, 480);
@@ -209,17 +257,30 @@ fn distorted_projection_is_inverted_to_1e_6_m() {
 
 /// Distance of each back-projected world point from the sphere, against the
 /// per-point quantisation bound `0.5/depth_scale · |ray|` plus `extra`.
-fn assert_on_sphere(image: &DepthImage, camera: &Camera, center: DVec3, radius: f64, extra: f64) -> usize {
+fn assert_on_sphere(
+    image: &DepthImage,
+    camera: &Camera,
+    center: DVec3,
+    radius: f64,
+    extra: f64,
+) -> usize {
     let view = backproject(image, camera).unwrap();
     let world = view.to_world_for(camera).unwrap();
     let mut worst: f64 = 0.0;
     for (i, p) in world.positions.iter().enumerate() {
         let (u, v) = view.pixel(i).unwrap();
-        let ray = DVec3::new((f64::from(u) - camera.cx) / camera.fx, (f64::from(v) - camera.cy) / camera.fy, 1.0);
+        let ray = DVec3::new(
+            (f64::from(u) - camera.cx) / camera.fx,
+            (f64::from(v) - camera.cy) / camera.fy,
+            1.0,
+        );
         let bound = 0.5 / camera.depth_scale * ray.length() + extra + 1e-6;
         let dist = ((p.as_dvec3() - center).length() - radius).abs();
         worst = worst.max(dist);
-        assert!(dist <= bound, "pixel ({u}, {v}): {dist:e} m off the sphere > {bound:e}");
+        assert!(
+            dist <= bound,
+            "pixel ({u}, {v}): {dist:e} m off the sphere > {bound:e}"
+        );
     }
     eprintln!("sphere: {} points, worst {worst:e} m", world.len());
     assert!(worst < 0.55e-3);

@@ -9,8 +9,7 @@ use scanbooth::synth::analytic::Shape;
 use scanbooth::synth::raster::meshes::{icosphere, max_chord_deviation};
 use scanbooth::synth::raster::{NO_TRIANGLE, SynthError, render_depth, render_rig};
 use scanbooth::synth::sensor::{
-    FLYING_EDGE_RELATIVE, apply_sensor, axial_sigma_m, perturb_rig, simulate_depth_m,
-    simulate_rig,
+    FLYING_EDGE_RELATIVE, apply_sensor, axial_sigma_m, perturb_rig, simulate_depth_m, simulate_rig,
 };
 
 const IDENTITY_ROWS: [[f64; 4]; 4] = [
@@ -62,7 +61,10 @@ fn exact_depth(camera: &Camera, shape: &Shape, u: u32, v: u32) -> Option<f64> {
         (f64::from(v) - camera.cy) / camera.fy,
         1.0,
     );
-    shape.intersect(camera_to_world.translation, camera_to_world.rotation * d_cam)
+    shape.intersect(
+        camera_to_world.translation,
+        camera_to_world.rotation * d_cam,
+    )
 }
 
 /// Pixels at the boundary of a coverage mask: covered with an uncovered
@@ -108,7 +110,13 @@ fn shared_edges_are_watertight_with_the_top_left_rule() {
     // centres. Top-left rule: columns 100..=199 and rows 50..=149 are covered
     // (left and top edges in, right and bottom out), each pixel exactly once.
     let cam = camera(640, 480, 512.0, 320.0, 240.0);
-    let world = |u: f64, v: f64| Vec3::new(((u - 320.0) / 256.0) as f32, ((v - 240.0) / 256.0) as f32, 2.0);
+    let world = |u: f64, v: f64| {
+        Vec3::new(
+            ((u - 320.0) / 256.0) as f32,
+            ((v - 240.0) / 256.0) as f32,
+            2.0,
+        )
+    };
     let positions = vec![
         world(100.0, 50.0),
         world(200.0, 50.0),
@@ -121,7 +129,11 @@ fn shared_edges_are_watertight_with_the_top_left_rule() {
     for v in 0..480u32 {
         for u in 0..640u32 {
             let inside = (100..200).contains(&u) && (50..150).contains(&v);
-            assert_eq!(view.depth_at(u, v).unwrap() > 0.0, inside, "pixel ({u}, {v})");
+            assert_eq!(
+                view.depth_at(u, v).unwrap() > 0.0,
+                inside,
+                "pixel ({u}, {v})"
+            );
         }
     }
     // Each triangle alone: the two counts add up (no pixel on the diagonal is
@@ -159,7 +171,11 @@ fn tilted_plane_matches_ray_casting_within_0_1_mm() {
         for u in 0..w {
             if let Some(z) = exact_depth(&cam, &plane, u as u32, v as u32) {
                 // Inside the square?
-                let d_cam = DVec3::new((u as f64 - cam.cx) / cam.fx, (v as f64 - cam.cy) / cam.fy, 1.0);
+                let d_cam = DVec3::new(
+                    (u as f64 - cam.cx) / cam.fx,
+                    (v as f64 - cam.cy) / cam.fy,
+                    1.0,
+                );
                 let hit = camera_to_world.translation + camera_to_world.rotation * d_cam * z;
                 let q = hit - center;
                 if q.dot(e1).abs() <= half && q.dot(e2).abs() <= half {
@@ -170,7 +186,10 @@ fn tilted_plane_matches_ray_casting_within_0_1_mm() {
         }
     }
     let covered = analytic.iter().filter(|&&c| c).count();
-    assert!(covered > 20_000, "the square should fill a good part of the view: {covered}");
+    assert!(
+        covered > 20_000,
+        "the square should fill a good part of the view: {covered}"
+    );
     let mut max_err: f64 = 0.0;
     let mut mismatches = 0;
     for v in 0..h {
@@ -179,7 +198,10 @@ fn tilted_plane_matches_ray_casting_within_0_1_mm() {
             let rendered = view.depth_m[k];
             if (rendered > 0.0) != analytic[k] {
                 mismatches += 1;
-                assert!(is_boundary(&analytic, w, h, u, v), "coverage differs inside at ({u}, {v})");
+                assert!(
+                    is_boundary(&analytic, w, h, u, v),
+                    "coverage differs inside at ({u}, {v})"
+                );
                 continue;
             }
             if analytic[k] {
@@ -187,7 +209,9 @@ fn tilted_plane_matches_ray_casting_within_0_1_mm() {
             }
         }
     }
-    eprintln!("tilted plane: max depth error {max_err:e} m, {mismatches} silhouette mismatches of {covered}");
+    eprintln!(
+        "tilted plane: max depth error {max_err:e} m, {mismatches} silhouette mismatches of {covered}"
+    );
     assert!(max_err < 1e-4, "max depth error {max_err} m");
     assert!(mismatches < 50, "{mismatches} silhouette pixels differ");
 }
@@ -221,7 +245,11 @@ fn icosphere_matches_the_sphere_within_its_tessellation_error() {
             }
             // Error along the ray ≈ gap / cos θ (θ between ray and normal):
             // compare where θ < 60°, bound 2·gap plus f32 rounding.
-            let d_cam = DVec3::new((u as f64 - cam.cx) / cam.fx, (v as f64 - cam.cy) / cam.fy, 1.0);
+            let d_cam = DVec3::new(
+                (u as f64 - cam.cx) / cam.fx,
+                (v as f64 - cam.cy) / cam.fy,
+                1.0,
+            );
             let dir = camera_to_world.rotation * d_cam;
             let hit = camera_to_world.translation + dir * z;
             let cos = ((hit - center).normalize()).dot(-dir.normalize());
@@ -229,7 +257,11 @@ fn icosphere_matches_the_sphere_within_its_tessellation_error() {
                 compared += 1;
                 let err = (rendered - z).abs();
                 max_err = max_err.max(err);
-                assert!(err <= dev / cos + 1e-6, "({u}, {v}): {err} m > {} m", dev / cos);
+                assert!(
+                    err <= dev / cos + 1e-6,
+                    "({u}, {v}): {err} m > {} m",
+                    dev / cos
+                );
             }
             // The faces lie inside the sphere: never in front of it.
             assert!(rendered >= z - 1e-6, "({u}, {v}) in front of the sphere");
@@ -247,7 +279,10 @@ fn icosphere_matches_the_sphere_within_its_tessellation_error() {
             if rendered {
                 assert!(analytic[k], "mesh outside the sphere at ({u}, {v})");
             } else if analytic[k] {
-                assert!(is_boundary(&analytic, w, h, u, v), "hole inside the silhouette at ({u}, {v})");
+                assert!(
+                    is_boundary(&analytic, w, h, u, v),
+                    "hole inside the silhouette at ({u}, {v})"
+                );
             }
         }
     }
@@ -287,7 +322,10 @@ fn triangle_behind_the_camera_does_not_render_and_crossing_ones_are_clipped() {
             let ray_y = (f64::from(v) - cam.cy) / cam.fy;
             assert!(ray_y > 0.0, "pixel ({u}, {v}) above the horizon rendered");
             let exact = 0.5 / ray_y;
-            assert!((z - exact).abs() < 1e-6 * exact.max(1.0), "({u}, {v}): {z} vs {exact}");
+            assert!(
+                (z - exact).abs() < 1e-6 * exact.max(1.0),
+                "({u}, {v}): {z} vs {exact}"
+            );
         }
     }
 }
@@ -298,7 +336,8 @@ fn nearest_surface_wins_and_rig_renders_every_camera() {
     let mut mesh = quad(DVec3::new(0.0, 0.0, 3.0), DVec3::X, DVec3::Y, 5.0);
     let near = quad(DVec3::new(0.0, 0.0, 1.0), DVec3::X, DVec3::Y, 0.1);
     mesh.positions.extend_from_slice(&near.positions);
-    mesh.triangles.extend(near.triangles.iter().map(|t| t.map(|i| i + 4)));
+    mesh.triangles
+        .extend(near.triangles.iter().map(|t| t.map(|i| i + 4)));
     let view = render_depth(&mesh, &cam).unwrap();
     assert_eq!(view.depth_at(320, 240), Some(1.0));
     assert!(view.triangle[240 * 640 + 320] >= 2);
@@ -310,8 +349,17 @@ fn nearest_surface_wins_and_rig_renders_every_camera() {
     assert_eq!(views.len(), 6);
     for (view, camera) in views.iter().zip(&rig.cameras) {
         assert_eq!(view, &render_depth(&body, camera).unwrap());
-        assert!(view.covered_count() > 100, "camera {} sees the sphere", camera.id);
-        assert!(view.triangle.iter().zip(&view.depth_m).all(|(&t, &z)| (t == NO_TRIANGLE) == (z == 0.0)));
+        assert!(
+            view.covered_count() > 100,
+            "camera {} sees the sphere",
+            camera.id
+        );
+        assert!(
+            view.triangle
+                .iter()
+                .zip(&view.depth_m)
+                .all(|(&t, &z)| (t == NO_TRIANGLE) == (z == 0.0))
+        );
     }
 }
 
@@ -321,7 +369,10 @@ fn bad_camera_and_bad_mesh_are_errors() {
     cam.camera_to_world[0][0] = 2.0;
     let mesh = quad(DVec3::new(0.0, 0.0, 2.0), DVec3::X, DVec3::Y, 1.0);
     let err = render_depth(&mesh, &cam).unwrap_err();
-    assert!(matches!(err, SynthError::NotRigid { camera: 0, .. }), "{err}");
+    assert!(
+        matches!(err, SynthError::NotRigid { camera: 0, .. }),
+        "{err}"
+    );
     assert!(err.to_string().contains("camera 0"), "{err}");
     let mut bad = mesh.clone();
     bad.triangles.push([0, 1, 9]);
@@ -360,12 +411,20 @@ fn axial_noise_sigma_matches_the_model_at_three_depths() {
         assert!(out.iter().all(|&m| m > 0.0));
         let n = residuals.len() as f64;
         let mean = residuals.iter().sum::<f64>() / n;
-        let sd = (residuals.iter().map(|r| (r - mean) * (r - mean)).sum::<f64>() / n).sqrt();
+        let sd = (residuals
+            .iter()
+            .map(|r| (r - mean) * (r - mean))
+            .sum::<f64>()
+            / n)
+            .sqrt();
         let expected = axial_sigma_m(&cam.sensor, z);
         eprintln!("z {z} m: σ measured {sd:e} m, model {expected:e} m");
         // The issue asks for 10 %; with 307 200 samples the estimate is good
         // to ~0.3 %, so hold it to 3 %.
-        assert!((sd / expected - 1.0).abs() < 0.03, "z {z}: σ {sd} vs {expected}");
+        assert!(
+            (sd / expected - 1.0).abs() < 0.03,
+            "z {z}: σ {sd} vs {expected}"
+        );
         assert!(mean.abs() < expected * 0.02, "z {z}: bias {mean}");
     }
     assert!((axial_sigma_m(&cam.sensor, 2.5) - (0.0012 + 0.0019 * 2.1 * 2.1)).abs() < 1e-15);
@@ -417,8 +476,10 @@ fn grazing_dropout_at_80_degrees_and_none_at_30() {
     let mut cam = camera(64, 48, 525.0, 31.5, 23.5);
     cam.sensor.grazing_dropout_deg = 75.0;
     for (tilt_deg, expect_kept) in [(80.0, 0usize), (30.0, 64 * 48)] {
-        let normal = RigidTransform::from_axis_angle(DVec3::Y, f64::to_radians(tilt_deg), DVec3::ZERO).rotation
-            * DVec3::NEG_Z;
+        let normal =
+            RigidTransform::from_axis_angle(DVec3::Y, f64::to_radians(tilt_deg), DVec3::ZERO)
+                .rotation
+                * DVec3::NEG_Z;
         let e1 = normal.cross(DVec3::Y).normalize();
         let e2 = normal.cross(e1);
         let mesh = quad(DVec3::new(0.0, 0.0, 2.0), e1, e2, 20.0);
@@ -436,7 +497,8 @@ fn flying_pixels_appear_only_next_to_depth_edges() {
     let mut mesh = quad(DVec3::new(0.0, 0.0, 2.0), DVec3::X, DVec3::Y, 10.0);
     let near = quad(DVec3::new(0.0, 0.0, 1.0), DVec3::X, DVec3::Y, 0.2);
     mesh.positions.extend_from_slice(&near.positions);
-    mesh.triangles.extend(near.triangles.iter().map(|t| t.map(|i| i + 4)));
+    mesh.triangles
+        .extend(near.triangles.iter().map(|t| t.map(|i| i + 4)));
     let view = render_depth(&mesh, &cam).unwrap();
     let out = simulate_depth_m(&view, &mesh, &cam, 5).unwrap();
     let (w, h) = (640usize, 480usize);
@@ -455,7 +517,8 @@ fn flying_pixels_appear_only_next_to_depth_edges() {
         if v + 1 < h {
             nb.push((v + 1) * w + u);
         }
-        nb.iter().any(|&k| (f64::from(view.depth_m[k]) - z).abs() > FLYING_EDGE_RELATIVE * z)
+        nb.iter()
+            .any(|&k| (f64::from(view.depth_m[k]) - z).abs() > FLYING_EDGE_RELATIVE * z)
     };
     let (mut edges, mut changed) = (0, 0);
     for v in 0..h {
@@ -489,7 +552,11 @@ fn same_seed_same_bytes_other_seed_other_bytes() {
     assert!(a.iter().all(|img| img.valid_count() > 300));
     for (x, y) in a.iter().zip(&c) {
         let differ = x.data.iter().zip(&y.data).filter(|(p, q)| p != q).count();
-        assert!(differ > x.valid_count() / 4, "{differ} of {}", x.valid_count());
+        assert!(
+            differ > x.valid_count() / 4,
+            "{differ} of {}",
+            x.valid_count()
+        );
     }
     // Two cameras with the same view but different ids get different noise.
     let cam = &rig.cameras[0];
@@ -508,17 +575,32 @@ fn bad_sensor_parameters_and_mismatched_views_are_errors() {
     let (mesh, view) = plane_view(&cam, 1.5);
     cam.sensor.missing_fraction = 1.5;
     let err = apply_sensor(&view, &mesh, &cam, 0).unwrap_err();
-    assert!(err.to_string().contains("sensor.missing_fraction is 1.5"), "{err}");
+    assert!(
+        err.to_string().contains("sensor.missing_fraction is 1.5"),
+        "{err}"
+    );
     let mut cam = kinect_camera();
     cam.sensor.axial_noise.a = -1.0;
     let err = apply_sensor(&view, &mesh, &cam, 0).unwrap_err();
     assert!(err.to_string().contains("axial_noise.a"), "{err}");
     let small = camera(320, 240, 262.5, 159.5, 119.5);
     let err = apply_sensor(&view, &mesh, &small, 0).unwrap_err();
-    assert!(err.to_string().contains("640x480") && err.to_string().contains("320x240"), "{err}");
+    assert!(
+        err.to_string().contains("640x480") && err.to_string().contains("320x240"),
+        "{err}"
+    );
     let other_mesh = TriMesh::new(mesh.positions.clone(), vec![[0, 1, 2]]);
     let err = apply_sensor(&view, &other_mesh, &kinect_camera(), 0).unwrap_err();
-    assert!(matches!(err, SynthError::TriangleOutOfRange { triangle: 1, triangle_count: 1 }), "{err}");
+    assert!(
+        matches!(
+            err,
+            SynthError::TriangleOutOfRange {
+                triangle: 1,
+                triangle_count: 1
+            }
+        ),
+        "{err}"
+    );
 }
 
 #[test]
@@ -534,10 +616,20 @@ fn perturbed_rig_errors_have_the_configured_scale() {
     let (mut angle_sq, mut shift_sq, mut n) = (0.0, 0.0, 0usize);
     for seed in 0..300 {
         let perturbed = perturb_rig(&rig, seed).unwrap();
-        assert!(perturbed.validate().is_empty(), "seed {seed}: {:?}", perturbed.validate());
-        assert_eq!(perturbed.cameras[0], rig.cameras[0], "camera without error unchanged");
+        assert!(
+            perturbed.validate().is_empty(),
+            "seed {seed}: {:?}",
+            perturbed.validate()
+        );
+        assert_eq!(
+            perturbed.cameras[0], rig.cameras[0],
+            "camera without error unchanged"
+        );
         for (p, t) in perturbed.cameras.iter().zip(&rig.cameras).skip(1) {
-            let (angle, shift) = t.camera_to_world().unwrap().difference(&p.camera_to_world().unwrap());
+            let (angle, shift) = t
+                .camera_to_world()
+                .unwrap()
+                .difference(&p.camera_to_world().unwrap());
             angle_sq += angle * angle;
             shift_sq += shift * shift;
             n += 1;

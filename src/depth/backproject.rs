@@ -161,7 +161,11 @@ pub fn backproject_with(
     options: &BackprojectOptions,
 ) -> Result<BackprojectedView, DepthError> {
     let (w, h) = (image.width as usize, image.height as usize);
-    if (image.width, image.height) != (camera.width, camera.height) || image.data.len() != w * h
+    // Pixel indices are u32: an image of more than u32::MAX pixels (16 GB of
+    // samples) is refused as a size problem too.
+    if (image.width, image.height) != (camera.width, camera.height)
+        || image.data.len() != w * h
+        || u32::try_from(image.data.len()).is_err()
     {
         return Err(DepthError::SizeMismatch {
             camera: camera.id,
@@ -242,7 +246,7 @@ pub fn backproject_with(
                 },
             };
             positions.push(Vec3::new((xn * z) as f32, (yn * z) as f32, z as f32));
-            // k < width·height ≤ u32 range for any image the PNG decoder accepts.
+            // k < width·height ≤ u32::MAX (checked above).
             pixel_index.push(k as u32);
         }
     }

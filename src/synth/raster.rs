@@ -36,7 +36,7 @@ pub mod meshes;
 use crate::calib::{CalibError, Camera, Rig};
 use crate::error::{Classify, ErrorClass};
 use crate::geom::{GeomError, TriMesh};
-use crate::io::depth_png::DepthImage;
+use crate::io::depth_png::{DepthImage, MAX_PIXELS};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -62,7 +62,8 @@ pub enum SynthError {
     #[error("mesh cannot be rendered: {0}")]
     Mesh(#[source] GeomError),
     /// A camera intrinsic is unusable (focal length not positive and finite,
-    /// principal point not finite, or an empty or oversized image).
+    /// principal point not finite, or an empty image or one of more than
+    /// [`MAX_PIXELS`] pixels).
     #[error("camera {camera}: field {field} is {value}, expected {expected}")]
     Intrinsics {
         /// Camera id.
@@ -201,9 +202,17 @@ pub(crate) fn check_intrinsics(camera: &Camera) -> Result<(), SynthError> {
         }
     }
     for (field, value) in [("width", camera.width), ("height", camera.height)] {
-        if value == 0 || value > 65_536 {
-            return Err(bad(field, f64::from(value), "1 to 65536 px"));
+        if value == 0 {
+            return Err(bad(field, f64::from(value), "at least 1 px"));
         }
+    }
+    let pixels = u64::from(camera.width) * u64::from(camera.height);
+    if pixels > MAX_PIXELS {
+        return Err(bad(
+            "width",
+            f64::from(camera.width),
+            "an image of at most depth_png::MAX_PIXELS pixels",
+        ));
     }
     Ok(())
 }
@@ -447,7 +456,10 @@ mod tests {
         }
         // Exactly one direction of an edge is top-left.
         assert_ne!(is_top_left(a, b), is_top_left(b, a));
-        assert_ne!(is_top_left([0.0, 1.0], [5.0, 1.0]), is_top_left([5.0, 1.0], [0.0, 1.0]));
+        assert_ne!(
+            is_top_left([0.0, 1.0], [5.0, 1.0]),
+            is_top_left([5.0, 1.0], [0.0, 1.0])
+        );
     }
 
     #[test]

@@ -42,7 +42,7 @@
 //! views, as it does in a real booth.
 
 use super::raster::{
-    RenderedView, SynthError, check_intrinsics, depth_to_raw, render_depth, NO_TRIANGLE,
+    NO_TRIANGLE, RenderedView, SynthError, check_intrinsics, depth_to_raw, render_depth,
 };
 use crate::calib::{Camera, Rig, SensorModel};
 use crate::geom::{RigidTransform, TriMesh};
@@ -114,7 +114,11 @@ pub fn check_sensor(camera: &Camera) -> Result<(), SynthError> {
         }
     }
     if !s.axial_noise.z0.is_finite() {
-        return Err(bad("axial_noise.z0", s.axial_noise.z0, "a finite depth (m)"));
+        return Err(bad(
+            "axial_noise.z0",
+            s.axial_noise.z0,
+            "a finite depth (m)",
+        ));
     }
     for (field, value) in [
         ("flying_pixel_prob", s.flying_pixel_prob),
@@ -228,8 +232,8 @@ pub fn simulate_depth_m(
                 (u as f64, v as f64)
             };
             // 6 is drawn for every pixel so the missing pattern ignores the scene.
-            let missing = s.missing_fraction > 0.0
-                && missing_rng.random::<f64>() < s.missing_fraction;
+            let missing =
+                s.missing_fraction > 0.0 && missing_rng.random::<f64>() < s.missing_fraction;
             if su < 0.0 || sv < 0.0 || su >= w as f64 || sv >= h as f64 {
                 continue;
             }
@@ -244,7 +248,11 @@ pub fn simulate_depth_m(
                 if let Some(tri) = mesh.triangles.get(t as usize) {
                     let [a, b, c] = tri.map(|i| mesh.positions[i as usize].as_dvec3());
                     let n_cam = world_to_camera.rotation * (b - a).cross(c - a);
-                    let ray = DVec3::new((su - camera.cx) / camera.fx, (sv - camera.cy) / camera.fy, 1.0);
+                    let ray = DVec3::new(
+                        (su - camera.cx) / camera.fx,
+                        (sv - camera.cy) / camera.fy,
+                        1.0,
+                    );
                     let denom = n_cam.length() * ray.length();
                     if denom > 0.0 && n_cam.dot(ray).abs() / denom < cos_limit {
                         continue;
@@ -277,7 +285,7 @@ pub fn simulate_depth_m(
                 z = fb / q;
             }
             // 6. random missing.
-            if missing || !(z > 0.0) {
+            if missing || z.is_nan() || z <= 0.0 {
                 continue;
             }
             out[v * w + u] = z as f32;

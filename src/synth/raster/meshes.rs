@@ -149,13 +149,30 @@ mod tests {
     }
 
     #[test]
-    fn chord_deviation_matches_the_small_angle_formula() {
-        let m = icosphere(Vec3::ZERO, 0.3, 4);
+    fn chord_deviation_matches_brute_force_sampling_and_shrinks_quadratically() {
+        // Brute force: the deepest point of every face over a dense barycentric
+        // grid (the circumcentre is inside these acute faces).
+        let m = icosphere(Vec3::ZERO, 0.3, 2);
+        let mut deepest: f64 = 0.0;
+        let steps = 60;
+        for t in &m.triangles {
+            let [a, b, c] = t.map(|i| m.positions[i as usize].as_dvec3());
+            for i in 0..=steps {
+                for j in 0..=(steps - i) {
+                    let (l1, l2) = (i as f64 / steps as f64, j as f64 / steps as f64);
+                    let p = a + (b - a) * l1 + (c - a) * l2;
+                    deepest = deepest.max(0.3 - p.length());
+                }
+            }
+        }
         let dev = max_chord_deviation(&m, 0.3);
-        let edge = 1.0515 * 0.3 / 16.0;
-        // Between the e²/(8r) of a flat strip and ~1.5× the equilateral e²/(6r)
-        // (projected icosphere faces are not all equilateral).
-        assert!(dev > edge * edge / (8.0 * 0.3), "{dev}");
-        assert!(dev < 1.5 * edge * edge / (6.0 * 0.3), "{dev}");
+        assert!(
+            dev >= deepest - 1e-7 && dev < deepest * 1.01,
+            "{dev} vs {deepest}"
+        );
+        // Halving the edges quarters the gap (e²/r scaling).
+        let d4 = max_chord_deviation(&icosphere(Vec3::ZERO, 0.3, 4), 0.3);
+        let d5 = max_chord_deviation(&icosphere(Vec3::ZERO, 0.3, 5), 0.3);
+        assert!((d4 / d5 - 4.0).abs() < 0.1, "{d4} / {d5}");
     }
 }
