@@ -308,3 +308,53 @@ fn analytic_and_rasterized_spheres_backproject_onto_the_sphere() {
     // Same silhouette up to its boundary pixels.
     assert!(n_mesh.abs_diff(n_exact) < 600, "{n_mesh} vs {n_exact}");
 }
+
+#[test]
+fn simulated_booth_views_of_a_sphere_merge_onto_the_sphere() {
+    // Six 320×240 Kinect-model views of a sphere on the booth axis, each
+    // back-projected and taken to the world with its camera: the merged cloud
+    // lies on the sphere within the sensor noise (σ ≈ 3-4 mm at 1.2-1.5 m,
+    // plus disparity steps of ~5 mm), apart from a few flying pixels.
+    use scanbooth::synth::sensor::simulate_rig;
+    let rig = booth6(320, 240);
+    let center = DVec3::new(0.0, 1.1, 0.0);
+    let radius = 0.3;
+    let mesh = icosphere(center.as_vec3(), radius as f32, 5);
+    let images = simulate_rig(&mesh, &rig, 77).unwrap();
+    let mut dists = Vec::new();
+    for (image, camera) in images.iter().zip(&rig.cameras) {
+        let world = backproject(image, camera)
+            .unwrap()
+            .to_world_for(camera)
+            .unwrap();
+        assert!(
+            world.len() > 2_000,
+            "camera {}: {} points",
+            camera.id,
+            world.len()
+        );
+        assert!(
+            world
+                .camera_ids
+                .as_ref()
+                .unwrap()
+                .iter()
+                .all(|&id| id == camera.id)
+        );
+        dists.extend(
+            world
+                .positions
+                .iter()
+                .map(|p| ((p.as_dvec3() - center).length() - radius).abs()),
+        );
+    }
+    dists.sort_by(f64::total_cmp);
+    let median = dists[dists.len() / 2];
+    let p95 = dists[dists.len() * 95 / 100];
+    eprintln!(
+        "booth sphere: {} points, median {median:e} m, p95 {p95:e} m",
+        dists.len()
+    );
+    assert!(median < 4e-3, "{median}");
+    assert!(p95 < 12e-3, "{p95}");
+}

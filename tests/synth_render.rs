@@ -644,3 +644,60 @@ fn perturbed_rig_errors_have_the_configured_scale() {
     assert_eq!(perturb_rig(&rig, 5).unwrap(), perturb_rig(&rig, 5).unwrap());
     assert_ne!(perturb_rig(&rig, 5).unwrap(), perturb_rig(&rig, 6).unwrap());
 }
+
+#[test]
+fn lateral_jitter_moves_samples_across_edges_at_the_gaussian_rate() {
+    // A 0.4 m square at 1 m before a wall at 2 m; jitter σ = 0.5 px. A pixel
+    // just inside the square's left edge samples the wall when its rounded
+    // horizontal offset is ≤ −1, i.e. δu < −0.5 px: P = 1 − Φ(1) = 0.1587
+    // (the same on the four sides; vertical offsets along an edge change
+    // nothing away from the corners).
+    let mut cam = kinect_camera();
+    cam.sensor.lateral_jitter_px = 0.5;
+    let mut mesh = quad(DVec3::new(0.0, 0.0, 2.0), DVec3::X, DVec3::Y, 10.0);
+    let near = quad(DVec3::new(0.0, 0.0, 1.0), DVec3::X, DVec3::Y, 0.2);
+    mesh.positions.extend_from_slice(&near.positions);
+    mesh.triangles
+        .extend(near.triangles.iter().map(|t| t.map(|i| i + 4)));
+    let view = render_depth(&mesh, &cam).unwrap();
+    let out = simulate_depth_m(&view, &mesh, &cam, 9).unwrap();
+    let w = 640usize;
+    let near_px: Vec<usize> = (0..view.depth_m.len())
+        .filter(|&k| view.depth_m[k] == 1.0)
+        .collect();
+    let (u0, u1) = (
+        near_px.iter().map(|k| k % w).min().unwrap(),
+        near_px.iter().map(|k| k % w).max().unwrap(),
+    );
+    let (v0, v1) = (
+        near_px.iter().map(|k| k / w).min().unwrap(),
+        near_px.iter().map(|k| k / w).max().unwrap(),
+    );
+    let (mut crossed, mut samples) = (0usize, 0usize);
+    // Edge pixels of the square, corners excluded (2 px margin).
+    for v in v0 + 2..=v1 - 2 {
+        for u in [u0, u1] {
+            samples += 1;
+            crossed += usize::from(out[v * w + u] == 2.0);
+        }
+    }
+    for u in u0 + 2..=u1 - 2 {
+        for v in [v0, v1] {
+            samples += 1;
+            crossed += usize::from(out[v * w + u] == 2.0);
+        }
+    }
+    let rate = crossed as f64 / samples as f64;
+    assert!(
+        (rate - 0.1587).abs() < 0.04,
+        "{crossed} of {samples}: {rate}"
+    );
+    // Pixels 4 px (8σ) inside the square never see the wall, and no depth is
+    // invented: every value is one of the two surfaces or missing.
+    for v in v0 + 4..=v1 - 4 {
+        for u in u0 + 4..=u1 - 4 {
+            assert_eq!(out[v * w + u], 1.0, "({u}, {v})");
+        }
+    }
+    assert!(out.iter().all(|&z| z == 0.0 || z == 1.0 || z == 2.0));
+}
