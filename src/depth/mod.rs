@@ -3,7 +3,7 @@
 //!
 //! - [`backproject`] turns a depth image into camera-frame points with their
 //!   pixel index (pinhole model, Brown-Conrady distortion inverted), as
-//!   Open3D's `PointCloud.create_from_depth_image` does;
+//!   Open3D's `PointCloud.create_from_depth_image` does.
 //!
 //! Later stages (grid normals, range/volume/floor/flying-pixel filters, voxel
 //! downsampling) take a [`BackprojectedView`] (camera frame + pixel grid) and
