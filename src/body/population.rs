@@ -255,11 +255,11 @@ pub fn solve_height(
     };
     let mid = at(0.5)?;
     let mid_stature = stature_between(&mid, &mid, 0.0, body);
-    // The half in which the target lies, as (shape at t = 0, shape at t = 1, h(t)).
-    let (a, b, h_of): (Vec<Vec3>, Vec<Vec3>, fn(f32) -> f32) = if target >= mid_stature {
-        (mid, at(1.0)?, |t| 0.5 + 0.5 * t)
+    // The half [h0, h1] in which the target lies, with its end shapes a, b.
+    let (a, b, h0, h1) = if target >= mid_stature {
+        (mid, at(1.0)?, 0.5f32, 1.0f32)
     } else {
-        (at(0.0)?, mid, |t| 0.5 * t)
+        (at(0.0)?, mid, 0.0, 0.5)
     };
     let (mut lo, mut hi) = (0.0f32, 1.0f32);
     let s_lo = stature_between(&a, &b, 0.0, body);
@@ -279,7 +279,7 @@ pub fn solve_height(
         }
         0.5 * (lo + hi)
     };
-    shape.macros.height = h_of(t).clamp(0.0, 1.0);
+    shape.macros.height = (h0 + t * (h1 - h0)).clamp(0.0, 1.0);
     Ok(stature_between(&a, &b, t, body))
 }
 

@@ -307,7 +307,7 @@ impl Default for PoseVariation {
 impl PoseVariation {
     /// Draws one pose from `seed` (the same seed gives the same pose).
     pub fn sample(&self, seed: u64) -> PoseParams {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5EED_0F_B0D1_E5);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5EED_0FB0_D1E5);
         let mut sym = |half: f64| -> f64 {
             Uniform::new_inclusive(-half.abs(), half.abs()).map_or(0.0, |d| d.sample(&mut rng))
         };
