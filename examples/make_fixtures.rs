@@ -1,48 +1,55 @@
-//! Regenerates the small committed session fixtures from analytic scenes.
+//! Regenerates the committed session fixtures (what they are:
+//! `scanbooth::synth::fixtures`).
 //!
 //! ```sh
+//! fixtures/makehuman/fetch                      # the MakeHuman assets (once)
 //! cargo run --release --example make_fixtures
 //! ```
-//!
-//! `fixtures/sessions/tiny`: the 160×120 booth rig (`calib/booth6-160x120.json`)
-//! looking at the standing-person proxy of `synth::analytic::Scene::person_proxy`
-//! (floor, a capsule body and a sphere head), two shots 33 ms apart, exact
-//! depth (no sensor noise).
 
+use scanbooth::body::assets::Assets;
+use scanbooth::body::population::PopulationOptions;
 use scanbooth::calib::Rig;
-use scanbooth::io::session::{SessionStatus, SessionWriter, ShotFrame};
-use scanbooth::synth::analytic::{Scene, render_depth};
+use scanbooth::synth::fixtures::{
+    FIXTURE_POPULATION_SEED, PERSON_FIXTURES, write_person, write_tiny,
+};
+use scanbooth::synth::people::PeopleGenerator;
 use std::path::Path;
+
+fn fresh(dir: &Path) -> std::io::Result<()> {
+    if dir.exists() {
+        std::fs::remove_dir_all(dir)?;
+    }
+    Ok(())
+}
 
 fn main() -> anyhow::Result<()> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let rig = Rig::load(&root.join("calib/booth6-160x120.json"))?;
-    let out = root.join("fixtures/sessions/tiny");
-    if out.exists() {
-        std::fs::remove_dir_all(&out)?;
-    }
-    let scene = Scene::person_proxy();
-    let frames: Vec<_> = rig
-        .cameras
-        .iter()
-        .map(|c| render_depth(c, &scene).map(|img| (c.id, img)))
-        .collect::<Result<_, _>>()?;
-    std::fs::create_dir_all(out.parent().unwrap_or(root))?;
-    let mut writer = SessionWriter::create(&out, &rig, "tiny")?;
-    for shot in 0..2u64 {
-        let t0 = 1_000_000_000 + shot * 33_333_333;
-        let shot_frames: Vec<ShotFrame<'_>> = frames
-            .iter()
-            .map(|(id, img)| ShotFrame {
-                camera: *id,
-                depth: img,
-                color: None,
-                timestamp_ns: t0 + u64::from(*id) * 100_000,
-            })
-            .collect();
-        writer.add_shot(&shot_frames)?;
-    }
-    writer.finish(SessionStatus::Complete)?;
+    let sessions = root.join("fixtures/sessions");
+    std::fs::create_dir_all(&sessions)?;
+
+    let out = sessions.join("tiny");
+    fresh(&out)?;
+    write_tiny(&out, &Rig::load(&root.join("calib/booth6-160x120.json"))?)?;
     println!("wrote {}", out.display());
+
+    let people = PeopleGenerator::new(
+        &Assets::locate()?,
+        PopulationOptions {
+            seed: FIXTURE_POPULATION_SEED,
+            ..Default::default()
+        },
+    )?;
+    for (name, rig_file, index) in PERSON_FIXTURES {
+        let out = sessions.join(name);
+        fresh(&out)?;
+        write_person(
+            &out,
+            name,
+            &Rig::load(&root.join(rig_file))?,
+            &people,
+            index,
+        )?;
+        println!("wrote {} (person {index})", out.display());
+    }
     Ok(())
 }

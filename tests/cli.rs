@@ -42,7 +42,7 @@ fn help_lists_only_working_commands() {
         .take_while(|l| l.starts_with("  "))
         .filter_map(|l| l.split_whitespace().next())
         .collect();
-    assert_eq!(commands, ["info", "calib", "help"], "{text}");
+    assert_eq!(commands, ["info", "calib", "synth", "help"], "{text}");
 }
 
 #[test]
@@ -205,4 +205,79 @@ fn copy_dir(src: &Path, dst: &Path) {
             std::fs::copy(e.path(), &to).unwrap();
         }
     }
+}
+
+#[test]
+fn synth_population_and_session_write_what_info_reads() {
+    let dir = temp_dir("synth");
+    let pop = dir.join("pop");
+    let o = run(&[
+        "synth",
+        "population",
+        "--count",
+        "3",
+        "--seed",
+        "11",
+        "--out",
+        pop.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["count"], 3);
+    for i in 0..3 {
+        let mesh = pop.join(format!("body_{i:04}.ply"));
+        let o = run(&["info", "--json", mesh.to_str().unwrap()]);
+        let info: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(info["vertices"], 13380);
+        let stature = v["statures_m"][i].as_f64().unwrap();
+        let height =
+            info["bounds"]["max"][1].as_f64().unwrap() - info["bounds"]["min"][1].as_f64().unwrap();
+        // Posed (arms, head) bodies are at most as tall as their stature, and
+        // the relaxed pose keeps them close to it.
+        assert!(
+            height <= stature + 0.01 && height > stature - 0.08,
+            "body {i}: {height} vs {stature}"
+        );
+        let record: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(pop.join(format!("body_{i:04}.json"))).unwrap())
+                .unwrap();
+        assert_eq!(record["joints_canonical"].as_array().unwrap().len(), 31);
+    }
+
+    let session = dir.join("session");
+    let rig = root().join("calib/booth6-160x120.json");
+    let o = run(&[
+        "synth",
+        "session",
+        "--rig",
+        rig.to_str().unwrap(),
+        "--seed",
+        "4",
+        "--shots",
+        "2",
+        "--out",
+        session.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let o = run(&["info", "--json", session.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stdout(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["shots"], 2);
+    assert_eq!(v["frames"], 12);
+    assert_eq!(v["unlisted_files"], 0);
+    assert!(session.join("ground_truth/body.ply").is_file());
+    assert!(session.join("ground_truth/rig.json").is_file());
+
+    // An existing non-empty output folder is refused (no data overwritten).
+    let o = run(&[
+        "synth",
+        "session",
+        "--rig",
+        rig.to_str().unwrap(),
+        "--out",
+        session.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    std::fs::remove_dir_all(dir).unwrap();
 }

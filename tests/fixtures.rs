@@ -33,3 +33,62 @@ fn tiny_session_frames_equal_their_generator() {
         }
     }
 }
+
+#[test]
+fn person_sessions_equal_their_generator() {
+    use scanbooth::body::assets::Assets;
+    use scanbooth::body::population::PopulationOptions;
+    use scanbooth::synth::fixtures::{FIXTURE_POPULATION_SEED, PERSON_FIXTURES, write_person};
+    use scanbooth::synth::people::PeopleGenerator;
+
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let assets = Assets::locate().expect("MakeHuman assets: run fixtures/makehuman/fetch");
+    let people = PeopleGenerator::new(
+        &assets,
+        PopulationOptions {
+            seed: FIXTURE_POPULATION_SEED,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    for (name, rig_file, index) in PERSON_FIXTURES {
+        let committed = root.join("fixtures/sessions").join(name);
+        let committed_session = Session::open(&committed).unwrap();
+        let rig = Rig::load(&root.join(rig_file)).unwrap();
+        let fresh = tmp.path().join(name);
+        let manifest = write_person(&fresh, name, &rig, &people, index).unwrap();
+        assert_eq!(
+            manifest.rig,
+            committed_session.manifest().rig,
+            "{name}: rig"
+        );
+        assert_eq!(
+            committed_session.unlisted_files(),
+            0,
+            "{name}: ground_truth/ is not a stray file"
+        );
+        for camera in &rig.cameras {
+            let a = committed_session.frame(0, camera.id).unwrap();
+            let b = Session::open(&fresh).unwrap().frame(0, camera.id).unwrap();
+            assert_eq!(
+                a, b,
+                "{name}: camera {} differs from its generator",
+                camera.id
+            );
+            assert!(
+                a.valid_count() > 1000,
+                "{name}: camera {} sees almost nothing",
+                camera.id
+            );
+        }
+        for file in ["body.ply", "rig.json", "body.json"] {
+            let a = std::fs::read(committed.join("ground_truth").join(file)).unwrap();
+            let b = std::fs::read(fresh.join("ground_truth").join(file)).unwrap();
+            assert!(
+                a == b,
+                "{name}: ground_truth/{file} differs from its generator"
+            );
+        }
+    }
+}

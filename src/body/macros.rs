@@ -108,7 +108,8 @@ impl MacroVariable {
 }
 
 /// MakeHuman's macro parameters, each in [0, 1].
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct MacroParams {
     /// 0 female … 1 male.
     pub gender: f32,

@@ -94,7 +94,7 @@ impl Default for PopulationOptions {
 }
 
 /// One generated person.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Person {
     /// Index in the population.
     pub index: usize,

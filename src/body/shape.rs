@@ -32,7 +32,8 @@ pub const DETAIL_SUFFIX_PAIRS: [(&str, &str); 4] = [
 ];
 
 /// What to shape: macro values plus detail modifier values.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ShapeParams {
     /// The macro parameters.
     pub macros: MacroParams,

@@ -9,6 +9,7 @@ use std::process::ExitCode;
 
 mod calib;
 mod info;
+mod synth;
 
 /// scanbooth: capture, merge and body-model fitting for an RGB-D scanning booth.
 #[derive(Debug, Parser)]
@@ -32,6 +33,55 @@ enum Command {
     Calib {
         #[command(subcommand)]
         command: CalibCommand,
+    },
+    /// Synthetic bodies and recorded sessions with ground truth (needs the
+    /// MakeHuman assets: fixtures/makehuman/fetch).
+    Synth {
+        #[command(subcommand)]
+        command: SynthCommand,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum SynthCommand {
+    /// Generate a seeded population of posed adults (PLY meshes + JSON parameters).
+    Population {
+        /// Number of bodies.
+        #[arg(long, default_value_t = 10)]
+        count: usize,
+        /// Seed of the population (person i depends only on seed and i).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Output folder (created; must not exist or be empty).
+        #[arg(long)]
+        out: PathBuf,
+        /// Machine-readable JSON summary on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Record a synthetic session: a body seen by every camera of a rig, with sensor noise.
+    Session {
+        /// Rig file.
+        #[arg(long, default_value = "calib/booth6.json")]
+        rig: PathBuf,
+        /// A body mesh (PLY, booth world, metres) instead of a generated person.
+        #[arg(long, conflicts_with = "person")]
+        body: Option<PathBuf>,
+        /// Seed of the population and of the sensor noise.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Which person of the population (index).
+        #[arg(long, default_value_t = 0)]
+        person: usize,
+        /// Number of shots.
+        #[arg(long, default_value_t = 1)]
+        shots: usize,
+        /// Exact depth (no sensor model).
+        #[arg(long)]
+        exact: bool,
+        /// Output session folder (created; must not exist or be empty).
+        #[arg(long)]
+        out: PathBuf,
     },
 }
 
@@ -85,6 +135,23 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
         Command::Calib {
             command: CalibCommand::Check { file, json },
         } => calib::check(&file, json),
+        Command::Synth { command } => match command {
+            SynthCommand::Population {
+                count,
+                seed,
+                out,
+                json,
+            } => synth::population(count, seed, &out, json),
+            SynthCommand::Session {
+                rig,
+                body,
+                seed,
+                person,
+                shots,
+                exact,
+                out,
+            } => synth::session(&rig, body.as_deref(), seed, person, shots, exact, &out),
+        },
     }
 }
 

@@ -4,8 +4,14 @@
 //!   planes: the oracle for back-projection tests and the tiny fixture;
 //! - [`raster`] z-buffers triangle meshes into depth images;
 //! - [`sensor`] applies the rig's sensor models (noise, quantisation,
-//!   dropout, flying pixels) with a seed.
+//!   dropout, flying pixels) with a seed;
+//! - [`people`] makes posed synthetic adults (ground truth posed by the
+//!   163-bone rig with DQS);
+//! - [`scan`] records them as sessions with the ground truth beside them.
 
 pub mod analytic;
+pub mod fixtures;
+pub mod people;
 pub mod raster;
+pub mod scan;
 pub mod sensor;

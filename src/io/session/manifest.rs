@@ -9,6 +9,9 @@ use crate::calib::Rig;
 pub const FORMAT: &str = "scanbooth-session";
 /// The manifest format version this build writes and reads.
 pub const FORMAT_VERSION: u32 = 1;
+/// Synthetic sessions keep their ground truth (true surface, true rig) in
+/// this sub-folder; the reader ignores it.
+pub const GROUND_TRUTH_DIR: &str = "ground_truth";
 /// File name of the manifest inside the session folder.
 pub const MANIFEST_FILE: &str = "session.json";
 

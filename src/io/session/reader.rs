@@ -4,7 +4,9 @@ use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
 use super::SessionError;
-use super::manifest::{FrameEntry, MANIFEST_FILE, Manifest, camera_dir, parse_manifest};
+use super::manifest::{
+    FrameEntry, GROUND_TRUTH_DIR, MANIFEST_FILE, Manifest, camera_dir, parse_manifest,
+};
 use super::validate::{frame_problems, manifest_problems};
 use crate::io::atomic::TEMP_SUFFIX;
 use crate::io::depth_png::{ColorImage, DepthImage, decode_color_png, decode_depth_png};
@@ -220,7 +222,7 @@ fn count_unlisted(dir: &Path, m: &Manifest) -> Result<(usize, usize), SessionErr
     };
     for entry in read_dir(dir)? {
         let name = entry.file_name().to_string_lossy().into_owned();
-        if name == MANIFEST_FILE {
+        if name == MANIFEST_FILE || (name == GROUND_TRUTH_DIR && entry.path().is_dir()) {
             continue;
         }
         if cam_dirs.contains(&name) && entry.path().is_dir() {
