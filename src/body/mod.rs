@@ -8,6 +8,7 @@
 pub mod assets;
 pub mod macros;
 pub mod population;
+pub mod regressor;
 pub mod rig;
 pub mod shape;
 pub mod skeleton;

@@ -291,7 +291,8 @@ impl Skeleton {
         full_positions: &[Vec3],
         group_vertices: impl Fn(&str) -> Option<&'g [u32]>,
     ) -> Result<Skeleton, SkeletonError> {
-        let mut bones = Vec::with_capacity(rig.bones.len());
+        let mut heads = Vec::with_capacity(rig.bones.len());
+        let mut tails = Vec::with_capacity(rig.bones.len());
         for def in &rig.bones {
             let joint = |j: &JointRef, which: &str| {
                 joint_position(
@@ -303,8 +304,34 @@ impl Skeleton {
                     which,
                 )
             };
-            let head = joint(&def.head, "head")?;
-            let tail = joint(&def.tail, "tail")?;
+            heads.push(joint(&def.head, "head")?);
+            tails.push(joint(&def.tail, "tail")?);
+        }
+        Skeleton::from_joints(rig, &heads, &tails)
+    }
+
+    /// Builds the skeleton of a rig from given joint positions: `heads[j]`,
+    /// `tails[j]` of bone `j` (world, m; indexed like [`RigFile::bones`]),
+    /// however they were found (the rig's own joint definitions in
+    /// [`Skeleton::from_rig`], a joint regressor elsewhere). Bone frames as
+    /// in [`Skeleton::from_rig`]. Errors: counts that differ from the bone
+    /// count, a zero-length (or NaN) bone.
+    pub fn from_joints(
+        rig: &RigFile,
+        heads: &[DVec3],
+        tails: &[DVec3],
+    ) -> Result<Skeleton, SkeletonError> {
+        for (what, got) in [("bone heads", heads.len()), ("bone tails", tails.len())] {
+            if got != rig.bones.len() {
+                return Err(SkeletonError::CountMismatch {
+                    what,
+                    expected: rig.bones.len(),
+                    found: got,
+                });
+            }
+        }
+        let mut bones = Vec::with_capacity(rig.bones.len());
+        for ((def, &head), &tail) in rig.bones.iter().zip(heads).zip(tails) {
             let length = (tail - head).length();
             if length.is_nan() || length <= 1e-9 {
                 return Err(SkeletonError::ZeroLength {
