@@ -202,7 +202,7 @@ fn regressor() -> &'static JointRegressor {
 
 fn bodies() -> &'static [Body] {
     static B: OnceLock<Vec<Body>> = OnceLock::new();
-    B.get_or_init(|| held_out(40))
+    B.get_or_init(|| held_out(120))
 }
 
 #[test]
@@ -223,15 +223,17 @@ fn joints_are_deduplicated_and_weights_are_affine() {
     for j in &reg.joints {
         let sum: f64 = j.weights.iter().map(|w| f64::from(w.1)).sum();
         assert!((sum - 1.0).abs() < 1e-5, "{}: Σw = {sum}", j.name);
-        // Up to 16 per octant; an octant can hold fewer skin vertices (above
-        // and outside a shoulder: 115; above the crown, Head.tail: 75).
+        // Up to 32 per octant (+ the defining skin vertices of a MEAN
+        // joint); an octant can hold fewer skin vertices (above the crown).
         assert!(
-            (64..=128).contains(&j.weights.len()),
+            (128..=258).contains(&j.weights.len()),
             "{}: {}",
             j.name,
             j.weights.len()
         );
     }
+    let total: usize = reg.joints.iter().map(|j| j.weights.len()).sum();
+    eprintln!("{total} weights, JSON {} bytes", reg.to_json().len());
     // A rigid motion of the mesh moves the joints with it.
     let body = &bodies()[0].body;
     let rot = DMat3::from_axis_angle(DVec3::new(0.3, 1.0, -0.2).normalize(), 1.1);
@@ -266,9 +268,17 @@ fn held_out_rest_error_mean_meets_goal_max_guard_not_yet_goal() {
         max * 1e3,
         worst_joints(reg, &e, 4)
     );
-    // Goal: mean < 2 mm (met), max < 5 mm (not met: the spine joints of a
-    // few bodies; guard at the measured 6.9 mm plus margin).
+    let (mean40, max40) = mean_max(&e[..40]);
+    eprintln!(
+        "  first 40 bodies: mean {:.3} mm, max {:.3} mm",
+        mean40 * 1e3,
+        max40 * 1e3
+    );
+    // Goal: mean < 2 mm (met: 0.34 mm), max < 5 mm (met on the first 40
+    // bodies, 4.1 mm, not on all 120: 7.0 mm, Neck1.head of one body; guard
+    // at the measured value plus margin).
     assert!(mean < 2e-3, "mean {mean}");
+    assert!(max40 < 5e-3, "max over 40 bodies {max40}");
     assert!(max < 8e-3, "max {max}");
 }
 
@@ -283,8 +293,9 @@ fn posed_error_guard_and_the_pose_term_matters() {
         max * 1e3,
         worst_joints(reg, &e, 5)
     );
-    assert!(mean < 1.5e-3, "mean {mean}");
-    assert!(max < 8e-3, "max {max}");
+    // Measured 0.34 mm / 3.5 mm (10 bodies × 2 poses).
+    assert!(mean < 1e-3, "mean {mean}");
+    assert!(max < 5e-3, "max {max}");
     // Without the infinitesimal-pose term the rest fit does not follow pose.
     let w = world();
     let rest_only = JointRegressor::fit(&w.shaper, &w.rig, &FitOptions::default()).unwrap();
@@ -335,8 +346,8 @@ fn skeleton_from_body_matches_the_rig_skeleton() {
         worst_deg = worst_deg.max(deg);
     }
     eprintln!("regressed vs rig bone frames: worst {worst_deg:.2}°");
-    // Measured 4.7° (short finger bones); the frames follow the joints.
-    assert!(worst_deg < 6.0, "{worst_deg}");
+    // Measured 3.6° (short finger bones); the frames follow the joints.
+    assert!(worst_deg < 5.0, "{worst_deg}");
     let mut other = w.rig.clone();
     other.bones.swap(3, 4);
     let err = reg

@@ -42,7 +42,13 @@
 //! it), else 0. With `Σ w = 1` the residual is `Σ_k w_k a × u_k`, `u_k = s_k
 //! (v_k − h_b) − m (J − h_b)`; summed over the three unit axes `a` it adds
 //! `2 μ Σ_b U_bᵀ U_b` to the per-body `D_bᵀ D_b` (Σ_a (a × u)·(a × u') = 2 u·u').
-//! `μ` = [`FitOptions::pose_weight`] (m² per rad², relative to the shape term).
+//! `μ` = [`FitOptions::pose_weight`] (per rad², relative to the shape term).
+//!
+//! **Skin joints.** The skin vertices that define a MEAN or VERTEX joint
+//! (cmu_mb's `Neck.tail` = `Neck1.head`, the mean of two neck vertices) are
+//! added to its support, so the fit can use them (it does not simply copy
+//! the definition: under LBS those two vertices do not follow the joint's
+//! FK, 14 mm off in the pose test, which the fitted weights avoid).
 //!
 //! **Support.** `support_k` vertices split over the 8 octants around the
 //! template joint (`⌈K/8⌉` nearest per octant), so an interior joint is
@@ -79,7 +85,7 @@ pub struct FitOptions {
     pub ridge: f64,
     /// Drop weights with `|w|` below this and refit (0 = no pruning).
     pub prune_below: f64,
-    /// Weight μ of the infinitesimal-pose term (dimensionless; used only by
+    /// Weight μ of the infinitesimal-pose term (per rad²; used only by
     /// [`JointRegressor::fit_with_weights`] with skin weights).
     pub pose_weight: f64,
 }
@@ -90,7 +96,7 @@ impl Default for FitOptions {
         FitOptions {
             train_count: 150,
             seed: 1,
-            support_k: 128,
+            support_k: 256,
             ridge: 1e-9,
             prune_below: 0.0,
             pose_weight: 1.0,
@@ -237,13 +243,20 @@ fn octant_support(body: &[Vec3], p: DVec3, k: usize) -> Vec<u32> {
     out
 }
 
-/// `h += scale · Σ d_r · d_c`.
-fn add_gram(h: &mut DMatrix<f64>, d: &[DVec3], scale: f64) {
-    for (r, a) in d.iter().enumerate() {
-        for (c, b) in d.iter().enumerate() {
-            h[(r, c)] += scale * a.dot(*b);
+/// `h += Aᵀ A` where `A` stacks the rows `√scale · (x, y, z)` of each list
+/// of vectors (one column per support vertex).
+fn add_gram(h: &mut DMatrix<f64>, lists: &[(Vec<DVec3>, f64)]) {
+    let k = h.ncols();
+    let mut a = DMatrix::<f64>::zeros(3 * lists.len(), k);
+    for (l, (d, scale)) in lists.iter().enumerate() {
+        let f = scale.sqrt();
+        for (c, v) in d.iter().enumerate().take(k) {
+            a[(3 * l, c)] = f * v.x;
+            a[(3 * l + 1, c)] = f * v.y;
+            a[(3 * l + 2, c)] = f * v.z;
         }
     }
+    h.gemm_tr(1.0, &a, &a, 1.0);
 }
 
 /// `w = (H_S + λI)⁻¹ 1 / (1ᵀ (H_S + λI)⁻¹ 1)` on the sub-matrix of `h`
@@ -329,9 +342,21 @@ impl JointRegressor {
             .iter()
             .filter_map(|&f| full0.get(f as usize).copied())
             .collect();
+        let full_to_body = template.full_to_body();
         let supports: Vec<Vec<u32>> = cube_vertices
             .iter()
-            .map(|v| octant_support(&body0, mean_of(full0, v), k))
+            .map(|v| {
+                let mut sup = octant_support(&body0, mean_of(full0, v), k);
+                for b in v
+                    .iter()
+                    .filter_map(|&f| full_to_body.get(f as usize).copied().flatten())
+                {
+                    if !sup.contains(&b) {
+                        sup.push(b);
+                    }
+                }
+                sup
+            })
             .collect();
         // Full indices of the supports.
         let supports_full: Vec<Vec<u32>> = supports
@@ -421,7 +446,7 @@ impl JointRegressor {
                         .map(|&f| full.get(f as usize).map_or(DVec3::ZERO, |v| v.as_dvec3()))
                         .collect();
                     let d: Vec<DVec3> = pts.iter().map(|&p| p - truth[j]).collect();
-                    add_gram(h, &d, 1.0);
+                    let mut lists = vec![(d, 1.0)];
                     for (b, s, m) in &pose_terms[j] {
                         let pivot = table
                             .heads
@@ -432,8 +457,9 @@ impl JointRegressor {
                             .zip(s)
                             .map(|(&p, &sk)| sk * (p - pivot) - *m * (truth[j] - pivot))
                             .collect();
-                        add_gram(h, &u, mu2);
+                        lists.push((u, mu2));
                     }
+                    add_gram(h, &lists);
                 }
                 Ok(out)
             })
