@@ -292,19 +292,28 @@ pub fn generate_population(
 ) -> Result<Vec<Person>, BodyError> {
     let details = population_detail_modifiers(shaper.detail_names());
     (0..count)
-        .map(|index| {
-            let (sex, age_years, mut shape, target_stature) = draw_person(options, index, &details);
-            let stature = solve_height(shaper, &mut shape, target_stature)?;
-            Ok(Person {
-                index,
-                sex,
-                age_years,
-                shape,
-                target_stature,
-                stature,
-            })
-        })
+        .map(|index| make_person(shaper, options, index, &details))
         .collect()
+}
+
+/// Person `index` of the population: [`draw_person`] then [`solve_height`].
+/// `details` are the modifiers to vary ([`population_detail_modifiers`]).
+pub fn make_person(
+    shaper: &Shaper,
+    options: &PopulationOptions,
+    index: usize,
+    details: &[String],
+) -> Result<Person, BodyError> {
+    let (sex, age_years, mut shape, target_stature) = draw_person(options, index, details);
+    let stature = solve_height(shaper, &mut shape, target_stature)?;
+    Ok(Person {
+        index,
+        sex,
+        age_years,
+        shape,
+        target_stature,
+        stature,
+    })
 }
 
 #[cfg(test)]

@@ -12,7 +12,7 @@
 
 use crate::body::assets::{Assets, BodyError};
 use crate::body::population::{
-    Person, PopulationOptions, draw_person, population_detail_modifiers, solve_height,
+    Person, PopulationOptions, make_person, population_detail_modifiers,
 };
 use crate::body::pose::{PoseError, PoseParams, PoseVariation, Poser, Skinning};
 use crate::body::shape::Shaper;
@@ -112,17 +112,7 @@ impl PeopleGenerator {
         index: usize,
         pose: Option<PoseParams>,
     ) -> Result<SyntheticPerson, PoseError> {
-        let (sex, age_years, mut shape, target_stature) =
-            draw_person(&self.population, index, &self.details);
-        let stature = solve_height(&self.shaper, &mut shape, target_stature)?;
-        let person = Person {
-            index,
-            sex,
-            age_years,
-            shape,
-            target_stature,
-            stature,
-        };
+        let person = make_person(&self.shaper, &self.population, index, &self.details)?;
         let pose = pose.unwrap_or_else(|| {
             self.variation.sample(
                 self.population
