@@ -12,7 +12,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use scanbooth::calib::{BoothVolume, Camera, Floor, Rig, SensorModel};
+use scanbooth::calib::Rig;
 use scanbooth::io::depth_png::{ColorImage, DepthImage};
 use scanbooth::io::session::{Session, SessionError, SessionStatus, SessionWriter, ShotFrame};
 
@@ -22,41 +22,7 @@ const W: u32 = 64;
 const H: u32 = 48;
 
 fn rig(n: u16) -> Rig {
-    let camera = |id: u16| Camera {
-        id,
-        device: String::new(),
-        serial: format!("SN{id}"),
-        width: W,
-        height: H,
-        fx: 60.0,
-        fy: 60.0,
-        cx: 32.0,
-        cy: 24.0,
-        distortion: None,
-        depth_scale: 1000.0,
-        depth_min: 0.3,
-        depth_max: 4.0,
-        camera_to_world: [
-            [1.0, 0.0, 0.0, 0.0],
-            [0.0, 1.0, 0.0, 1.0],
-            [0.0, 0.0, 1.0, -1.5],
-            [0.0, 0.0, 0.0, 1.0],
-        ],
-        sensor: SensorModel::default(),
-    };
-    Rig {
-        version: 1,
-        name: "crash rig".to_string(),
-        volume: BoothVolume {
-            min: [-1.0, 0.0, -1.0],
-            max: [1.0, 2.2, 1.0],
-        },
-        floor: Floor {
-            height: 0.0,
-            tolerance: 0.01,
-        },
-        cameras: (0..n).map(camera).collect(),
-    }
+    common::small_rig(n, W, H, 60.0)
 }
 
 /// The deterministic depth frame of (shot, camera).

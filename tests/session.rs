@@ -8,7 +8,7 @@ use std::io::ErrorKind;
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 
-use scanbooth::calib::{BoothVolume, Camera, Floor, Rig, SensorModel};
+use scanbooth::calib::Rig;
 use scanbooth::error::{Classify, ErrorClass};
 use scanbooth::io::atomic::FaultyStorage;
 use scanbooth::io::depth_png::{ColorImage, DepthImage, encode_depth_png};
@@ -20,45 +20,8 @@ use scanbooth::io::session::{
 const W: u32 = 32;
 const H: u32 = 24;
 
-fn camera(id: u16, width: u32, height: u32) -> Camera {
-    Camera {
-        id,
-        device: String::new(),
-        serial: format!("SN{id}"),
-        width,
-        height,
-        fx: 30.0,
-        fy: 30.0,
-        cx: f64::from(width) / 2.0,
-        cy: f64::from(height) / 2.0,
-        distortion: None,
-        depth_scale: 1000.0,
-        depth_min: 0.3,
-        depth_max: 4.0,
-        camera_to_world: [
-            [1.0, 0.0, 0.0, 0.0],
-            [0.0, 1.0, 0.0, 1.0],
-            [0.0, 0.0, 1.0, -1.5],
-            [0.0, 0.0, 0.0, 1.0],
-        ],
-        sensor: SensorModel::default(),
-    }
-}
-
 fn rig(n: u16) -> Rig {
-    Rig {
-        version: 1,
-        name: "test rig".to_string(),
-        volume: BoothVolume {
-            min: [-1.0, 0.0, -1.0],
-            max: [1.0, 2.2, 1.0],
-        },
-        floor: Floor {
-            height: 0.0,
-            tolerance: 0.01,
-        },
-        cameras: (0..n).map(|id| camera(id, W, H)).collect(),
-    }
+    common::small_rig(n, W, H, 30.0)
 }
 
 /// The deterministic depth frame of (shot, camera).

@@ -2,6 +2,7 @@
 //! says `mod common;`).
 #![allow(dead_code)]
 
+use scanbooth::calib::{BoothVolume, Camera, Floor, Rig, SensorModel};
 use std::path::PathBuf;
 
 /// SplitMix64: the tiny seeded generator of the tests (the same seed gives
@@ -45,4 +46,45 @@ pub fn realdata(rel: &str) -> PathBuf {
         path.display()
     );
     path
+}
+
+/// A small valid rig for session tests: `n` identical ideal cameras of
+/// `width`×`height` px with focal length `focal_px`, each 1.5 m in front of
+/// the booth centre at 1 m height, looking at it along +Z.
+pub fn small_rig(n: u16, width: u32, height: u32, focal_px: f64) -> Rig {
+    let camera = |id: u16| Camera {
+        id,
+        device: String::new(),
+        serial: format!("SN{id}"),
+        width,
+        height,
+        fx: focal_px,
+        fy: focal_px,
+        cx: f64::from(width) / 2.0,
+        cy: f64::from(height) / 2.0,
+        distortion: None,
+        depth_scale: 1000.0,
+        depth_min: 0.3,
+        depth_max: 4.0,
+        camera_to_world: [
+            [1.0, 0.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0, 1.0],
+            [0.0, 0.0, 1.0, -1.5],
+            [0.0, 0.0, 0.0, 1.0],
+        ],
+        sensor: SensorModel::default(),
+    };
+    Rig {
+        version: 1,
+        name: "test rig".to_string(),
+        volume: BoothVolume {
+            min: [-1.0, 0.0, -1.0],
+            max: [1.0, 2.2, 1.0],
+        },
+        floor: Floor {
+            height: 0.0,
+            tolerance: 0.01,
+        },
+        cameras: (0..n).map(camera).collect(),
+    }
 }
