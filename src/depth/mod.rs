@@ -5,16 +5,31 @@
 //!   pixel index (pinhole model, Brown-Conrady distortion inverted), as
 //!   Open3D's `PointCloud.create_from_depth_image` does.
 //!
-//! Later stages (grid normals, range/volume/floor/flying-pixel filters, voxel
-//! downsampling) take a [`BackprojectedView`] (camera frame + pixel grid) and
-//! live in their own files next to `backproject.rs`.
+//! - [`filters`]: flying pixels (on the grid), booth-volume crop (world).
+//! - [`normals`]: normals from grid neighbours, facing the camera.
+//! - [`floor`]: seeded RANSAC floor plane near `y = floor.height`, removed.
+//! - [`voxel`]: voxel downsampling, deterministic order.
+//! - [`process`]: [`process_view`] chains them all with counts per step.
 
 pub mod backproject;
+pub mod filters;
+pub mod floor;
+pub mod normals;
+pub mod process;
+pub mod voxel;
 
 pub use backproject::{
     BackprojectOptions, BackprojectedView, UNDISTORT_MAX_ITERATIONS, UNDISTORT_TOLERANCE,
     backproject, backproject_with, distort_normalized, undistort_normalized,
 };
+pub use filters::{
+    DEFAULT_MAX_RELATIVE_JUMP, crop_to_volume, pixel_lookup, remove_flying_pixels, retain_cloud,
+    retain_view,
+};
+pub use floor::{FloorFit, FloorOptions, Plane, find_floor, remove_floor, remove_plane_band};
+pub use normals::estimate_grid_normals;
+pub use process::{ProcessOptions, ProcessStats, ProcessedView, process_view};
+pub use voxel::{VoxelGrid, VoxelKey};
 
 use crate::calib::CalibError;
 use crate::error::{Classify, ErrorClass};

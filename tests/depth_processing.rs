@@ -1,0 +1,332 @@
+//! Depth processing (DESIGN.md §5, "Depth to points"): grid normals,
+//! flying pixels, volume crop, floor RANSAC, voxel downsampling and the whole
+//! per-camera chain on the demo session.
+
+use glam::{DVec3, Vec3};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use scanbooth::calib::booth::booth6;
+use scanbooth::calib::{BoothVolume, Camera, SensorModel};
+use scanbooth::depth::{
+    ProcessOptions, VoxelGrid, backproject, crop_to_volume, estimate_grid_normals, find_floor,
+    process_view, remove_flying_pixels, remove_floor,
+};
+use scanbooth::geom::{KdTree, PointCloud};
+use scanbooth::io::depth_png::DepthImage;
+use scanbooth::synth::analytic::{Scene, Shape, render_depth};
+use std::path::PathBuf;
+
+fn angle_deg(a: DVec3, b: DVec3) -> f64 {
+    a.normalize().dot(b.normalize()).clamp(-1.0, 1.0).acos().to_degrees()
+}
+
+/// Camera 0 of the 320×240 booth with 0.05 mm depth steps, so that the
+/// depth quantisation (±0.025 mm over a ≈ 11 mm central-difference baseline)
+/// stays far below the angles asserted.
+fn fine_camera() -> Camera {
+    let mut cam = booth6(320, 240).cameras[0].clone();
+    cam.depth_scale = 20000.0;
+    cam.depth_max = 3.2;
+    cam
+}
+
+/// Per-point world normals and positions of a rendered scene.
+fn world_normals(cam: &Camera, scene: &Scene) -> (Vec<Vec3>, Vec<Vec3>, usize) {
+    let image = render_depth(cam, scene).unwrap();
+    let mut view = backproject(&image, cam).unwrap();
+    let dropped = estimate_grid_normals(&mut view);
+    // Every normal faces the camera in the camera frame.
+    let normals = view.points_camera.normals.as_ref().unwrap();
+    assert_eq!(normals.len(), view.len());
+    for (n, p) in normals.iter().zip(&view.points_camera.positions) {
+        assert!(n.dot(*p) < 0.0);
+        assert!((n.length() - 1.0).abs() < 1e-5);
+    }
+    let world = view.to_world_for(cam).unwrap();
+    (world.positions, world.normals.unwrap(), dropped)
+}
+
+#[test]
+fn grid_normals_of_a_plane_are_within_one_degree() {
+    let cam = fine_camera();
+    let normal = DVec3::new(0.2, 0.1, 1.0).normalize();
+    let scene = Scene {
+        shapes: vec![Shape::Plane {
+            point: DVec3::new(0.0, 0.8, 0.0),
+            normal,
+        }],
+    };
+    let (pos, nrm, dropped) = world_normals(&cam, &scene);
+    assert_eq!(pos.len() + dropped, 320 * 240);
+    assert_eq!(dropped, 0, "a plane filling the image has a normal everywhere");
+    let worst = nrm
+        .iter()
+        .map(|n| angle_deg(n.as_dvec3(), normal))
+        .fold(0.0, f64::max);
+    eprintln!("plane: worst normal error {worst:.4}°");
+    assert!(worst < 1.0, "worst {worst}°");
+}
+
+#[test]
+fn grid_normals_of_a_sphere_are_radial() {
+    let cam = fine_camera();
+    let center = DVec3::new(0.0, 0.6, 0.0);
+    let scene = Scene {
+        shapes: vec![Shape::Sphere {
+            center,
+            radius: 0.3,
+        }],
+    };
+    let (pos, nrm, dropped) = world_normals(&cam, &scene);
+    let mut err: Vec<f64> = pos
+        .iter()
+        .zip(&nrm)
+        .map(|(p, n)| angle_deg(n.as_dvec3(), p.as_dvec3() - center))
+        .collect();
+    err.sort_by(f64::total_cmp);
+    let p99 = err[err.len() * 99 / 100];
+    let median = err[err.len() / 2];
+    let worst = err[err.len() - 1];
+    eprintln!(
+        "sphere: {} points, {dropped} dropped, median {median:.3}°, p99 {p99:.3}°, max {worst:.3}°",
+        pos.len()
+    );
+    assert!(pos.len() > 5000);
+    assert!(median < 0.5 && p99 < 3.0 && worst < 10.0);
+}
+
+/// A 40×30 px camera at the world origin looking along +Z.
+fn small_camera() -> Camera {
+    Camera {
+        id: 7,
+        device: String::new(),
+        serial: "TEST".into(),
+        width: 40,
+        height: 30,
+        fx: 50.0,
+        fy: 50.0,
+        cx: 19.5,
+        cy: 14.5,
+        distortion: None,
+        depth_scale: 1000.0,
+        depth_min: 0.4,
+        depth_max: 4.0,
+        camera_to_world: [
+            [1.0, 0.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0, 0.0],
+            [0.0, 0.0, 1.0, 0.0],
+            [0.0, 0.0, 0.0, 1.0],
+        ],
+        sensor: SensorModel::default(),
+    }
+}
+
+#[test]
+fn flying_pixels_are_exactly_the_step_edge() {
+    let cam = small_camera();
+    // Left half at 1.0 m, right half at 1.5 m: a 50 % jump between columns
+    // 19 and 20; inside each half the depth is constant. One hole at (5, 5)
+    // must not count as a jump.
+    let mut data: Vec<u16> = (0..30 * 40)
+        .map(|k| if k % 40 < 20 { 1000 } else { 1500 })
+        .collect();
+    data[5 * 40 + 5] = 0;
+    let image = DepthImage {
+        width: 40,
+        height: 30,
+        data,
+    };
+    let mut view = backproject(&image, &cam).unwrap();
+    assert_eq!(view.len(), 1199);
+    let removed = remove_flying_pixels(&mut view, 0.03);
+    assert_eq!(removed, 60);
+    assert_eq!(view.len(), 1139);
+    for i in 0..view.len() {
+        let (u, _) = view.pixel(i).unwrap();
+        assert!(u != 19 && u != 20, "edge pixel {u} kept");
+    }
+    assert_eq!(view.points_camera.camera_ids.as_ref().unwrap().len(), 1139);
+    // A 2.9 % jump (1000 → 1029 mm) stays below the threshold.
+    let data: Vec<u16> = (0..30 * 40)
+        .map(|k| if k % 40 < 20 { 1000 } else { 1029 })
+        .collect();
+    let image = DepthImage {
+        width: 40,
+        height: 30,
+        data,
+    };
+    let mut view = backproject(&image, &cam).unwrap();
+    assert_eq!(remove_flying_pixels(&mut view, 0.03), 0);
+}
+
+#[test]
+fn volume_crop_keeps_inside_and_boundary_points() {
+    let volume = BoothVolume {
+        min: [-0.8, -0.05, -0.8],
+        max: [0.8, 2.2, 0.8],
+    };
+    let mut cloud = PointCloud::from_positions(vec![
+        Vec3::new(0.0, 1.0, 0.0),    // inside
+        Vec3::new(0.79, 2.19, -0.79), // near the corner: inside
+        Vec3::new(0.81, 1.0, 0.0),   // outside x
+        Vec3::new(0.0, -0.06, 0.0),  // below
+        Vec3::new(0.0, 1.0, -0.9),   // outside z
+        Vec3::new(-0.5, 0.1, 0.5),   // inside
+    ]);
+    cloud.camera_ids = Some(vec![0, 1, 2, 3, 4, 5]);
+    assert_eq!(crop_to_volume(&mut cloud, &volume), 3);
+    assert_eq!(cloud.camera_ids, Some(vec![0, 1, 5]));
+    assert_eq!(cloud.positions[2], Vec3::new(-0.5, 0.1, 0.5));
+}
+
+#[test]
+fn floor_ransac_finds_the_floor_and_keeps_the_sphere() {
+    let rig = booth6(320, 240);
+    let cam = &rig.cameras[0];
+    let (center, radius) = (DVec3::new(0.0, 0.3, 0.0), 0.3);
+    let scene = Scene {
+        shapes: vec![
+            Shape::Plane {
+                point: DVec3::ZERO,
+                normal: DVec3::Y,
+            },
+            Shape::Sphere { center, radius },
+        ],
+    };
+    let image = render_depth(cam, &scene).unwrap();
+    let mut cloud = backproject(&image, cam).unwrap().to_world_for(cam).unwrap();
+    let on_sphere = |p: Vec3| {
+        let p = p.as_dvec3();
+        ((p - center).length() - radius).abs() < p.y.abs()
+    };
+    let sphere_total = cloud.positions.iter().filter(|&&p| on_sphere(p)).count();
+    let floor_total = cloud.len() - sphere_total;
+    let tol = rig.floor.tolerance;
+    let fit = find_floor(&cloud, &rig.floor, &Default::default()).unwrap();
+    let tilt = fit.plane.tilt_deg();
+    let height = fit.plane.height_at_origin();
+    eprintln!(
+        "floor: tilt {tilt:.4}°, height {:.4} mm, {} inliers of {} floor + {sphere_total} sphere points",
+        height * 1e3,
+        fit.inliers,
+        floor_total
+    );
+    assert!(tilt < 0.5 && height.abs() < 0.001);
+    // The sphere points inside the tolerance band: its bottom cap only.
+    let cap: Vec<Vec3> = cloud
+        .positions
+        .iter()
+        .copied()
+        .filter(|&p| on_sphere(p) && fit.plane.distance(p.as_dvec3()).abs() <= tol)
+        .collect();
+    assert!(cap.iter().all(|p| p.y <= (tol + 0.001) as f32));
+    assert!(cap.len() * 100 < sphere_total, "cap {} of {sphere_total}", cap.len());
+    assert_eq!(fit.inliers, floor_total + cap.len());
+    let again = remove_floor(&mut cloud, &rig.floor, &Default::default()).unwrap();
+    assert_eq!(again, fit, "seeded: the same plane again");
+    assert_eq!(cloud.len(), sphere_total - cap.len());
+    assert!(cloud.positions.iter().all(|&p| on_sphere(p)));
+}
+
+#[test]
+fn voxel_downsampling_matches_brute_force_grouping() {
+    let mut rng = ChaCha8Rng::seed_from_u64(42);
+    let n = 3000;
+    let positions: Vec<Vec3> = (0..n)
+        .map(|_| {
+            Vec3::new(
+                rng.random_range(-0.3f32..0.3),
+                rng.random_range(0.0f32..0.5),
+                rng.random_range(-0.2f32..0.2),
+            )
+        })
+        .collect();
+    let normals: Vec<Vec3> = (0..n)
+        .map(|_| Vec3::new(1.0, rng.random_range(-0.5f32..0.5), 0.0).normalize())
+        .collect();
+    let cams: Vec<u16> = (0..n).map(|_| rng.random_range(0u16..2)).collect();
+    let size = 0.07;
+    let mut cloud = PointCloud::from_positions(positions.clone());
+    cloud.normals = Some(normals.clone());
+    cloud.camera_ids = Some(cams.clone());
+    let grid = VoxelGrid::new(size).unwrap();
+    assert!(VoxelGrid::new(0.0).is_none() && VoxelGrid::new(f64::NAN).is_none());
+    let out = grid.downsample(&cloud);
+
+    // Brute force: a list of (key, sum, count), linear search per point.
+    let mut groups: Vec<((u16, [i64; 3]), DVec3, DVec3, usize)> = Vec::new();
+    for i in 0..n {
+        let p = positions[i].as_dvec3();
+        let key = (
+            cams[i],
+            [
+                (p.x / size).floor() as i64,
+                (p.y / size).floor() as i64,
+                (p.z / size).floor() as i64,
+            ],
+        );
+        match groups.iter_mut().find(|g| g.0 == key) {
+            Some(g) => {
+                g.1 += p;
+                g.2 += normals[i].as_dvec3();
+                g.3 += 1;
+            }
+            None => groups.push((key, p, normals[i].as_dvec3(), 1)),
+        }
+    }
+    groups.sort_by_key(|g| g.0);
+    assert_eq!(out.len(), groups.len());
+    let out_normals = out.normals.as_ref().unwrap();
+    let out_cams = out.camera_ids.as_ref().unwrap();
+    for (k, g) in groups.iter().enumerate() {
+        let c = g.1 / g.3 as f64;
+        assert!((out.positions[k].as_dvec3() - c).abs().max_element() < 1e-6);
+        assert!(angle_deg(out_normals[k].as_dvec3(), g.2) < 1e-3);
+        assert_eq!(out_cams[k], g.0.0);
+    }
+    // Deterministic.
+    assert_eq!(grid.downsample(&cloud), out);
+}
+
+#[test]
+fn demo_session_views_lie_on_the_ground_truth_body() {
+    use scanbooth::io::ply::read_ply;
+    use scanbooth::io::session::Session;
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/sessions/demo");
+    let session = Session::open(&dir).unwrap();
+    let rig = session.manifest().rig.clone();
+    let body = read_ply(&dir.join("ground_truth/body.ply")).unwrap();
+    let tree = KdTree::build(&body.cloud.positions);
+    let options = ProcessOptions::default();
+    let mut all = PointCloud::default();
+    for cam in &rig.cameras {
+        let image = session.frame(0, cam.id).unwrap();
+        let view = process_view(&image, cam, &rig.volume, &rig.floor, &options).unwrap();
+        let s = view.stats;
+        eprintln!("camera {}: {s:?}, floor {:?}", cam.id, view.floor);
+        assert!(s.accounted());
+        assert_eq!(s.kept, view.points_world.len());
+        assert!(s.flying > 0 && s.floor > 0 && s.kept > 1000);
+        let floor = view.floor.unwrap();
+        assert!(floor.plane.tilt_deg() < 0.5 && floor.plane.height_at_origin().abs() < 0.003);
+        all.append(&view.points_world);
+    }
+    let d: Vec<f32> = all
+        .positions
+        .iter()
+        .map(|&p| tree.nearest(p).unwrap().dist_sq.sqrt())
+        .collect();
+    let mut ds = d.clone();
+    ds.sort_by(f32::total_cmp);
+    eprintln!("quantiles 50/90/95/99: {:?} tris {}", [0.5, 0.9, 0.95, 0.99].map(|q| ds[(q * ds.len() as f64) as usize]), body.triangles.len());
+    let within = d.iter().filter(|&&x| x <= 0.010).count();
+    let frac = within as f64 / d.len() as f64;
+    let low: Vec<Vec3> = all.positions.iter().copied().filter(|p| p.y < 0.005).collect();
+    eprintln!(
+        "demo: {} points, {:.2} % within 10 mm of a ground-truth vertex, {} with y < 5 mm",
+        d.len(),
+        frac * 100.0,
+        low.len()
+    );
+    assert!(frac >= 0.95, "{frac}");
+}
