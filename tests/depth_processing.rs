@@ -9,7 +9,7 @@ use scanbooth::calib::booth::booth6;
 use scanbooth::calib::{BoothVolume, Camera, SensorModel};
 use scanbooth::depth::{
     ProcessOptions, VoxelGrid, backproject, crop_to_volume, estimate_grid_normals, find_floor,
-    process_view, remove_flying_pixels, remove_floor,
+    process_view, remove_floor, remove_flying_pixels,
 };
 use scanbooth::geom::{KdTree, PointCloud};
 use scanbooth::io::depth_png::DepthImage;
@@ -17,7 +17,11 @@ use scanbooth::synth::analytic::{Scene, Shape, render_depth};
 use std::path::PathBuf;
 
 fn angle_deg(a: DVec3, b: DVec3) -> f64 {
-    a.normalize().dot(b.normalize()).clamp(-1.0, 1.0).acos().to_degrees()
+    a.normalize()
+        .dot(b.normalize())
+        .clamp(-1.0, 1.0)
+        .acos()
+        .to_degrees()
 }
 
 /// Camera 0 of the 320×240 booth with 0.05 mm depth steps, so that the
@@ -58,7 +62,10 @@ fn grid_normals_of_a_plane_are_within_one_degree() {
     };
     let (pos, nrm, dropped) = world_normals(&cam, &scene);
     assert_eq!(pos.len() + dropped, 320 * 240);
-    assert_eq!(dropped, 0, "a plane filling the image has a normal everywhere");
+    assert_eq!(
+        dropped, 0,
+        "a plane filling the image has a normal everywhere"
+    );
     let worst = nrm
         .iter()
         .map(|n| angle_deg(n.as_dvec3(), normal))
@@ -78,6 +85,19 @@ fn grid_normals_of_a_sphere_are_radial() {
         }],
     };
     let (pos, nrm, dropped) = world_normals(&cam, &scene);
+    // Incidence of the viewing ray on the true surface (degrees).
+    let eye = DVec3::new(
+        cam.camera_to_world[0][3],
+        cam.camera_to_world[1][3],
+        cam.camera_to_world[2][3],
+    );
+    let frontal: Vec<f64> = pos
+        .iter()
+        .zip(&nrm)
+        .filter(|(p, _)| angle_deg(p.as_dvec3() - center, eye - p.as_dvec3()) < 70.0)
+        .map(|(p, n)| angle_deg(n.as_dvec3(), p.as_dvec3() - center))
+        .collect();
+    let frontal_worst = frontal.iter().copied().fold(0.0, f64::max);
     let mut err: Vec<f64> = pos
         .iter()
         .zip(&nrm)
@@ -88,11 +108,15 @@ fn grid_normals_of_a_sphere_are_radial() {
     let median = err[err.len() / 2];
     let worst = err[err.len() - 1];
     eprintln!(
-        "sphere: {} points, {dropped} dropped, median {median:.3}°, p99 {p99:.3}°, max {worst:.3}°",
-        pos.len()
+        "sphere: {} points, {dropped} dropped, median {median:.3}°, p99 {p99:.3}°, max {worst:.3}°; {} points at < 70° incidence: max {frontal_worst:.3}°",
+        pos.len(),
+        frontal.len()
     );
-    assert!(pos.len() > 5000);
-    assert!(median < 0.5 && p99 < 3.0 && worst < 10.0);
+    assert!(pos.len() > 5000 && frontal.len() * 10 > pos.len() * 7);
+    // Away from the silhouette within 1°; at grazing incidence the
+    // one-sided differences of the rim pixels reach some 17°.
+    assert!(frontal_worst < 1.0, "{frontal_worst}");
+    assert!(median < 0.5 && p99 < 8.0 && worst < 20.0);
 }
 
 /// A 40×30 px camera at the world origin looking along +Z.
@@ -166,12 +190,12 @@ fn volume_crop_keeps_inside_and_boundary_points() {
         max: [0.8, 2.2, 0.8],
     };
     let mut cloud = PointCloud::from_positions(vec![
-        Vec3::new(0.0, 1.0, 0.0),    // inside
+        Vec3::new(0.0, 1.0, 0.0),     // inside
         Vec3::new(0.79, 2.19, -0.79), // near the corner: inside
-        Vec3::new(0.81, 1.0, 0.0),   // outside x
-        Vec3::new(0.0, -0.06, 0.0),  // below
-        Vec3::new(0.0, 1.0, -0.9),   // outside z
-        Vec3::new(-0.5, 0.1, 0.5),   // inside
+        Vec3::new(0.81, 1.0, 0.0),    // outside x
+        Vec3::new(0.0, -0.06, 0.0),   // below
+        Vec3::new(0.0, 1.0, -0.9),    // outside z
+        Vec3::new(-0.5, 0.1, 0.5),    // inside
     ]);
     cloud.camera_ids = Some(vec![0, 1, 2, 3, 4, 5]);
     assert_eq!(crop_to_volume(&mut cloud, &volume), 3);
@@ -220,7 +244,12 @@ fn floor_ransac_finds_the_floor_and_keeps_the_sphere() {
         .filter(|&p| on_sphere(p) && fit.plane.distance(p.as_dvec3()).abs() <= tol)
         .collect();
     assert!(cap.iter().all(|p| p.y <= (tol + 0.001) as f32));
-    assert!(cap.len() * 100 < sphere_total, "cap {} of {sphere_total}", cap.len());
+    eprintln!("sphere cap points in the floor band: {}", cap.len());
+    assert!(
+        cap.len() * 100 < sphere_total,
+        "cap {} of {sphere_total}",
+        cap.len()
+    );
     assert_eq!(fit.inliers, floor_total + cap.len());
     let again = remove_floor(&mut cloud, &rig.floor, &Default::default()).unwrap();
     assert_eq!(again, fit, "seeded: the same plane again");
@@ -311,17 +340,47 @@ fn demo_session_views_lie_on_the_ground_truth_body() {
         assert!(floor.plane.tilt_deg() < 0.5 && floor.plane.height_at_origin().abs() < 0.003);
         all.append(&view.points_world);
     }
-    let d: Vec<f32> = all
+    // Distance to the ground-truth surface: the exact point-triangle
+    // distance to every triangle around the 8 nearest vertices. That is the
+    // distance to an actual piece of the surface, so it bounds the true
+    // surface distance from above (the test can only be stricter than the
+    // claim).
+    let tris = &body.triangles;
+    let verts = &body.cloud.positions;
+    let mut around: Vec<Vec<usize>> = vec![Vec::new(); verts.len()];
+    for (t, tri) in tris.iter().enumerate() {
+        for &v in tri {
+            around[v as usize].push(t);
+        }
+    }
+    let d: Vec<f64> = all
         .positions
         .iter()
-        .map(|&p| tree.nearest(p).unwrap().dist_sq.sqrt())
+        .map(|&p| {
+            tree.k_nearest(p, 8)
+                .iter()
+                .flat_map(|nb| around[nb.index].iter())
+                .map(|&t| {
+                    let [a, b, c] = tris[t].map(|i| verts[i as usize].as_dvec3());
+                    (closest_on_triangle(p.as_dvec3(), a, b, c) - p.as_dvec3()).length()
+                })
+                .fold(f64::INFINITY, f64::min)
+        })
         .collect();
     let mut ds = d.clone();
-    ds.sort_by(f32::total_cmp);
-    eprintln!("quantiles 50/90/95/99: {:?} tris {}", [0.5, 0.9, 0.95, 0.99].map(|q| ds[(q * ds.len() as f64) as usize]), body.triangles.len());
+    ds.sort_by(f64::total_cmp);
+    eprintln!(
+        "surface distance quantiles 50/90/95/99 (mm): {:?}",
+        [0.5, 0.9, 0.95, 0.99].map(|q| ds[(q * ds.len() as f64) as usize] * 1e3)
+    );
     let within = d.iter().filter(|&&x| x <= 0.010).count();
     let frac = within as f64 / d.len() as f64;
-    let low: Vec<Vec3> = all.positions.iter().copied().filter(|p| p.y < 0.005).collect();
+    let low: Vec<Vec3> = all
+        .positions
+        .iter()
+        .copied()
+        .filter(|p| p.y < 0.005)
+        .collect();
     eprintln!(
         "demo: {} points, {:.2} % within 10 mm of a ground-truth vertex, {} with y < 5 mm",
         d.len(),
@@ -329,4 +388,82 @@ fn demo_session_views_lie_on_the_ground_truth_body() {
         low.len()
     );
     assert!(frac >= 0.95, "{frac}");
+    // No sole or foot point is left below 5 mm (the floor band took them):
+    // what remains there is floor noise *below* the band, from the high
+    // cameras (odd ids), which see the floor only as a strip ≈ 2.2 m away
+    // where the Kinect disparity step (≈ 16 mm) exceeds the rig's 15 mm
+    // tolerance. Found: 105 points (0.08 %), y from −26.6 to −14.8 mm.
+    let ids = all.camera_ids.as_ref().unwrap();
+    let low: Vec<(f32, u16, f64)> = all
+        .positions
+        .iter()
+        .zip(ids)
+        .zip(&d)
+        .filter(|((p, _), _)| p.y < 0.005)
+        .map(|((p, c), d)| (p.y, *c, *d))
+        .collect();
+    let lowest = low.iter().map(|l| l.0).fold(f32::INFINITY, f32::min);
+    let highest = low.iter().map(|l| l.0).fold(f32::NEG_INFINITY, f32::max);
+    eprintln!(
+        "{} points below 5 mm, y from {:.1} to {:.1} mm",
+        low.len(),
+        lowest * 1e3,
+        highest * 1e3
+    );
+    assert!(low.len() * 1000 < all.len());
+    for (y, cam, dist) in low {
+        assert!(
+            cam % 2 == 1 && y < -0.014 && dist > 0.010,
+            "{y} {cam} {dist}"
+        );
+    }
+}
+
+/// The closest point to `p` on triangle `abc` (Voronoi regions of the
+/// vertices, edges and face).
+fn closest_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
+    let (ab, ac, ap) = (b - a, c - a, p - a);
+    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return a;
+    }
+    let bp = p - b;
+    let (d3, d4) = (ab.dot(bp), ac.dot(bp));
+    if d3 >= 0.0 && d4 <= d3 {
+        return b;
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        return a + ab * (d1 / (d1 - d3));
+    }
+    let cp = p - c;
+    let (d5, d6) = (ab.dot(cp), ac.dot(cp));
+    if d6 >= 0.0 && d5 <= d6 {
+        return c;
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        return a + ac * (d2 / (d2 - d6));
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
+    }
+    let denom = 1.0 / (va + vb + vc);
+    a + ab * (vb * denom) + ac * (vc * denom)
+}
+
+#[test]
+fn closest_point_on_triangle_oracle() {
+    let (a, b, c) = (DVec3::ZERO, DVec3::X, DVec3::Y);
+    for (p, want) in [
+        (DVec3::new(0.2, 0.3, 0.5), DVec3::new(0.2, 0.3, 0.0)),
+        (DVec3::new(-1.0, -1.0, 0.0), a),
+        (DVec3::new(0.5, -2.0, 1.0), DVec3::new(0.5, 0.0, 0.0)),
+        (DVec3::new(1.0, 1.0, 0.0), DVec3::new(0.5, 0.5, 0.0)),
+        (DVec3::new(3.0, -0.5, 0.0), b),
+    ] {
+        let q = closest_on_triangle(p, a, b, c);
+        assert!((q - want).length() < 1e-12, "{p} -> {q}, expected {want}");
+    }
 }

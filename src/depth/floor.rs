@@ -135,7 +135,11 @@ fn least_squares_plane(points: &[DVec3]) -> Option<Plane> {
 
 /// Finds the floor among `cloud_world`'s points (module docs); `None` if no
 /// acceptable plane was found.
-pub fn find_floor(cloud_world: &PointCloud, floor: &Floor, options: &FloorOptions) -> Option<FloorFit> {
+pub fn find_floor(
+    cloud_world: &PointCloud,
+    floor: &Floor,
+    options: &FloorOptions,
+) -> Option<FloorFit> {
     let points: Vec<DVec3> = cloud_world.positions.iter().map(|p| p.as_dvec3()).collect();
     let tan = options.max_normal_angle_deg.to_radians().tan();
     let candidates: Vec<usize> = (0..points.len())
@@ -164,8 +168,11 @@ pub fn find_floor(cloud_world: &PointCloud, floor: &Floor, options: &FloorOption
         if a == b || b == c || a == c {
             continue;
         }
-        let Some(plane) = plane_through(points[candidates[a]], points[candidates[b]], points[candidates[c]])
-        else {
+        let Some(plane) = plane_through(
+            points[candidates[a]],
+            points[candidates[b]],
+            points[candidates[c]],
+        ) else {
             continue;
         };
         if !acceptable(&plane, floor, options) {
@@ -196,7 +203,11 @@ pub fn find_floor(cloud_world: &PointCloud, floor: &Floor, options: &FloorOption
 
 /// Finds the floor ([`find_floor`]) and removes its inliers from
 /// `cloud_world`; `None` (and nothing removed) if no floor was found.
-pub fn remove_floor(cloud_world: &mut PointCloud, floor: &Floor, options: &FloorOptions) -> Option<FloorFit> {
+pub fn remove_floor(
+    cloud_world: &mut PointCloud,
+    floor: &Floor,
+    options: &FloorOptions,
+) -> Option<FloorFit> {
     let fit = find_floor(cloud_world, floor, options)?;
     remove_plane_band(cloud_world, &fit.plane, floor.tolerance);
     Some(fit)

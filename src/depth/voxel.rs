@@ -82,7 +82,9 @@ impl VoxelGrid {
                 / m;
             out.positions.push(p.as_vec3());
             if let (Some(src), Some(dst)) = (&cloud.normals, &mut out.normals) {
-                let sum = group.iter().fold(DVec3::ZERO, |s, &i| s + src[i].as_dvec3());
+                let sum = group
+                    .iter()
+                    .fold(DVec3::ZERO, |s, &i| s + src[i].as_dvec3());
                 let n = sum.normalize_or_zero();
                 dst.push(if n == DVec3::ZERO {
                     src[group[0]]
