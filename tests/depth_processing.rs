@@ -8,8 +8,8 @@ use rand_chacha::ChaCha8Rng;
 use scanbooth::calib::booth::booth6;
 use scanbooth::calib::{BoothVolume, Camera, SensorModel};
 use scanbooth::depth::{
-    ProcessOptions, VoxelGrid, backproject, crop_to_volume, estimate_grid_normals, find_floor,
-    process_view, remove_floor, remove_flying_pixels,
+    ProcessOptions, VoxelGrid, VoxelKey, backproject, crop_to_volume, estimate_grid_normals,
+    find_floor, process_view, remove_floor, remove_flying_pixels,
 };
 use scanbooth::geom::{KdTree, PointCloud};
 use scanbooth::io::depth_png::DepthImage;
@@ -283,7 +283,7 @@ fn voxel_downsampling_matches_brute_force_grouping() {
     let out = grid.downsample(&cloud);
 
     // Brute force: a list of (key, sum, count), linear search per point.
-    let mut groups: Vec<((u16, [i64; 3]), DVec3, DVec3, usize)> = Vec::new();
+    let mut groups: Vec<(VoxelKey, DVec3, DVec3, usize)> = Vec::new();
     for i in 0..n {
         let p = positions[i].as_dvec3();
         let key = (

@@ -121,7 +121,7 @@ pub fn process_view(
         value,
         expected,
     };
-    if !(options.max_relative_jump >= 0.0) {
+    if options.max_relative_jump.is_nan() || options.max_relative_jump < 0.0 {
         return Err(bad(
             "max_relative_jump",
             options.max_relative_jump,
