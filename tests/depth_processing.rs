@@ -467,3 +467,46 @@ fn closest_point_on_triangle_oracle() {
         assert!((q - want).length() < 1e-12, "{p} -> {q}, expected {want}");
     }
 }
+
+#[test]
+fn process_view_rejects_bad_options_naming_the_field() {
+    let rig = booth6(160, 120);
+    let cam = &rig.cameras[0];
+    let image = render_depth(cam, &Scene::person_proxy()).unwrap();
+    for (options, field) in [
+        (
+            ProcessOptions {
+                voxel_size: -0.01,
+                ..Default::default()
+            },
+            "voxel_size",
+        ),
+        (
+            ProcessOptions {
+                max_relative_jump: f64::NAN,
+                ..Default::default()
+            },
+            "max_relative_jump",
+        ),
+    ] {
+        let err = process_view(&image, cam, &rig.volume, &rig.floor, &options).unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.contains("camera 0") && msg.contains(field), "{msg}");
+    }
+    // Without downsampling, floor removal or crop every back-projected point
+    // is either a flying pixel, normal-less, or kept.
+    let options = ProcessOptions {
+        voxel_size: 0.0,
+        floor: false,
+        crop_to_volume: false,
+        ..Default::default()
+    };
+    let view = process_view(&image, cam, &rig.volume, &rig.floor, &options).unwrap();
+    let s = view.stats;
+    assert!(s.accounted() && view.floor.is_none());
+    assert_eq!((s.outside_volume, s.floor, s.kept), (0, 0, s.before_voxel));
+    assert_eq!(
+        s.kept + s.flying + s.no_normal,
+        backproject(&image, cam).unwrap().len()
+    );
+}

@@ -11,7 +11,7 @@
 //!   pixels unless it is seen at more than ≈ 86.4° incidence
 //!   (`tan θ > 0.03·fx` for fx = 525 px).
 //! - The depth range `[depth_min, depth_max]` is already applied by
-//!   [`super::backproject`].
+//!   [`super::backproject()`].
 //! - **Booth volume** ([`crop_to_volume`]): world-frame points outside the
 //!   rig's axis-aligned volume (bounds inclusive) are dropped.
 

@@ -2,7 +2,7 @@
 //! (DESIGN.md §5, "Depth to points").
 //!
 //! [`process_view`] chains, in this order: back-projection with the camera's
-//! range ([`super::backproject`]) → flying-pixel removal
+//! range ([`super::backproject()`]) → flying-pixel removal
 //! ([`super::filters::remove_flying_pixels`]) → grid normals
 //! ([`super::normals::estimate_grid_normals`]) → world frame
 //! (`camera_to_world`) → floor search ([`super::floor::find_floor`], on the
@@ -105,7 +105,7 @@ pub struct ProcessedView {
 }
 
 /// Processes one depth image (module docs). `volume` and `floor` are the
-/// rig's (`Rig::volume`, `Rig::floor`). Fails as [`backproject`] does, if the
+/// rig's (`Rig::volume`, `Rig::floor`). Fails as [`backproject()`] does, if the
 /// camera's extrinsics are not rigid, or if `max_relative_jump` is not a
 /// non-negative number or `voxel_size` is negative or not finite.
 pub fn process_view(
