@@ -108,18 +108,13 @@ impl KdTree {
         if !q.is_finite() {
             return Vec::new();
         }
-        let mut hits: Vec<Neighbour> = tree
-            .query(&q.to_array())
-            .nearest_n::<SquaredEuclidean<f32>>(k)
-            .execute()
-            .into_iter()
-            .map(|h| Neighbour {
-                index: h.item as usize,
-                dist_sq: h.distance,
-            })
-            .collect();
-        sort_by_distance(&mut hits);
-        hits
+        sorted_hits(
+            tree.query(&q.to_array())
+                .nearest_n::<SquaredEuclidean<f32>>(k)
+                .execute()
+                .into_iter()
+                .map(|h| (h.item, h.distance)),
+        )
     }
 
     /// Every point within `radius` (m, inclusive) of `q`, nearest first.
@@ -135,18 +130,13 @@ impl KdTree {
             return Vec::new();
         }
         let radius_sq = radius * radius;
-        let mut hits: Vec<Neighbour> = tree
-            .query(&q.to_array())
-            .within::<SquaredEuclidean<f32>>(radius_sq)
-            .execute()
-            .into_iter()
-            .map(|h| Neighbour {
-                index: h.item as usize,
-                dist_sq: h.distance,
-            })
-            .collect();
-        sort_by_distance(&mut hits);
-        hits
+        sorted_hits(
+            tree.query(&q.to_array())
+                .within::<SquaredEuclidean<f32>>(radius_sq)
+                .execute()
+                .into_iter()
+                .map(|h| (h.item, h.distance)),
+        )
     }
 
     /// [`KdTree::nearest`] for every query (m), in parallel (rayon); result
@@ -157,6 +147,18 @@ impl KdTree {
 }
 
 /// Nearest first; ties by index so the order is deterministic.
+/// `(item, squared distance)` pairs as neighbours, nearest first.
+fn sorted_hits<I: Into<u64>>(items: impl Iterator<Item = (I, f32)>) -> Vec<Neighbour> {
+    let mut hits: Vec<Neighbour> = items
+        .map(|(item, dist_sq)| Neighbour {
+            index: item.into() as usize,
+            dist_sq,
+        })
+        .collect();
+    sort_by_distance(&mut hits);
+    hits
+}
+
 fn sort_by_distance(hits: &mut [Neighbour]) {
     hits.sort_unstable_by(|a, b| a.dist_sq.total_cmp(&b.dist_sq).then(a.index.cmp(&b.index)));
 }
