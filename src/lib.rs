@@ -38,6 +38,7 @@ pub mod geom;
 pub mod inspect;
 pub mod io;
 pub mod measure;
+pub mod model;
 pub mod pipeline;
 pub mod register;
 pub mod synth;
