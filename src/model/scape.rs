@@ -281,7 +281,9 @@ impl ScapeEncoder {
             // Relative to the edge lengths: area / (|e1| |e2|) = sin(angle)/2.
             let scale = e.x_axis.length() * e.y_axis.length();
             let det = e.determinant();
-            if !(scale > 0.0) || !(det.abs() > 1e-12 * scale.powf(1.5)) {
+            // det E_t = |e1 × e2|^1.5 = (scale · sin angle)^1.5.
+            let regular = scale > 0.0 && det.abs() > 1e-12 * scale.powf(1.5);
+            if !regular {
                 return Err(ScapeError::Template {
                     problem: format!(
                         "triangle {t} ({} {} {}) has (near) zero area: its edge frame is singular",
