@@ -44,7 +44,9 @@ fn help_lists_only_working_commands() {
         .collect();
     assert_eq!(
         commands,
-        ["info", "capture", "merge", "calib", "synth", "help"],
+        [
+            "info", "capture", "merge", "register", "calib", "synth", "help"
+        ],
         "{text}"
     );
 }

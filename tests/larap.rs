@@ -407,6 +407,7 @@ fn a_front_only_scan_gives_no_folds_and_a_plausible_back() {
 use scanbooth::body::pose::Poser;
 use scanbooth::body::weights::SkinWeights;
 use scanbooth::register::articulated::{ArticulatedIcp, ArticulatedOptions};
+use scanbooth::register::larap::batch::registration_options;
 use scanbooth::register::larap::eval::DistanceStats;
 
 /// The template's articulated model and its skin weights.
@@ -552,7 +553,7 @@ fn articulated_start_on_rest_pose_people() {
     let shaper = shaper();
     let template = shaper.template().base_body_mesh();
     let (model, weights, names) = articulated_model(&shaper, ArticulatedOptions::default());
-    let mut solver = LarapSolver::new(&template, LarapOptions::default()).unwrap();
+    let mut solver = LarapSolver::new(&template, registration_options()).unwrap();
     for index in [0, 1, 2] {
         let truth = rest_person(&shaper, index);
         let (_, fa, f1) = compare(
@@ -566,35 +567,36 @@ fn articulated_start_on_rest_pose_people() {
             &truth,
             100 + index as u64,
         );
-        // Measured (docs/larap.md): articulated 8.1-10.3 mm mean; with
-        // LARAP 7.6 / 7.8 / 10.4 mm mean, 22.6 / 22.3 / 31.7 mm p95, surface
-        // 1.1-1.5 mm. The issue's 10 / 25 mm hold for persons 0 and 1, not
-        // for person 2 (legs 37 mm: longer legs than the template's, the
-        // thigh–knee slide LBS + one scale per bone does not take out).
+        // Measured (docs/larap.md, registration_options(): reverse pairs
+        // from every 8th point): articulated 9.6-10.3 mm mean; with LARAP
+        // 8.3 / 6.2 / 8.4 mm mean, 20.5 / 24.6 / 25.0 mm p95, surface
+        // 0.75-0.84 mm. Person 2's p95 sits in the legs (29 mm: longer legs
+        // than the template's, the thigh–knee slide LBS + one scale per
+        // bone does not take out).
         assert!(
             fa.vertex.mean < 0.012,
             "person {index}: articulated mean {} m",
             fa.vertex.mean
         );
         assert!(
-            f1.vertex.mean < 0.011,
+            f1.vertex.mean < 0.0095,
             "person {index}: mean {} m",
             f1.vertex.mean
         );
         assert!(
-            f1.vertex.p95 < 0.034,
+            f1.vertex.p95 < 0.029,
             "person {index}: p95 {} m",
             f1.vertex.p95
         );
         assert!(
-            f1.surface.mean < 0.002,
+            f1.surface.mean < 0.0012,
             "person {index}: surface {} m",
             f1.surface.mean
         );
-        // The issue's goal holds for person 0 (measured 8.6 mm / 21.6 mm);
-        // person 1 reaches 6.9 mm / 24.9 mm (too close to the 25 mm bar to
-        // assert), person 2 9.4 mm / 28.0 mm: guarded above, the bar stays
-        // the goal (docs/larap.md, "Figures").
+        // The issue's goal holds for person 0 (measured 8.3 mm / 20.5 mm);
+        // person 1 reaches 6.2 mm / 24.6 mm and person 2 8.4 mm / 25.0 mm
+        // (too close to the 25 mm bar to assert): guarded above, the bar
+        // stays the goal (docs/larap.md, "Figures").
         if index == 0 {
             assert!(
                 f1.vertex.mean < 0.010 && f1.vertex.p95 < 0.025,
@@ -619,7 +621,7 @@ fn articulated_start_on_posed_people() {
     let shaper = people.shaper();
     let template = shaper.template().base_body_mesh();
     let (model, weights, names) = articulated_model(shaper, ArticulatedOptions::default());
-    let mut solver = LarapSolver::new(&template, LarapOptions::default()).unwrap();
+    let mut solver = LarapSolver::new(&template, registration_options()).unwrap();
     for index in [0, 1, 2] {
         let truth = people.person(index, None).unwrap().mesh;
         let (f0, fa, f1) = compare(
@@ -633,15 +635,24 @@ fn articulated_start_on_posed_people() {
             &truth,
             200 + index as u64,
         );
-        // Measured (docs/larap.md): bbox + LARAP 17-30 mm mean; articulated
-        // + LARAP 7.2-10.3 mm mean, 22-31 mm p95, surface 1.1-1.4 mm.
+        // Measured (docs/larap.md): bbox + LARAP 19-34 mm mean; articulated
+        // + LARAP 7.9 / 7.4 / 8.5 mm mean, 21.2 / 27.5 / 24.7 mm p95, surface
+        // 0.75-0.87 mm. The issue's goal holds for person 0 (asserted
+        // below); person 2 is too close to 25 mm, person 1 misses it (torso
+        // 22 mm, legs 19 mm).
+        if index == 0 {
+            assert!(
+                f1.vertex.mean < 0.010 && f1.vertex.p95 < 0.025,
+                "person {index}: issue goal"
+            );
+        }
         assert!(
-            f1.vertex.mean < 0.011,
+            f1.vertex.mean < 0.0095,
             "person {index}: mean {} m",
             f1.vertex.mean
         );
         assert!(
-            f1.vertex.p95 < 0.034,
+            f1.vertex.p95 < 0.029,
             "person {index}: p95 {} m",
             f1.vertex.p95
         );
@@ -651,13 +662,16 @@ fn articulated_start_on_posed_people() {
             f1.vertex.mean,
             f0.vertex.mean
         );
+        // Guard: measured 9.4 / 12.1 / 9.8 mm with the subsampled
+        // articulated stages (every 8th / 4th / 2nd vertex, 10k reverse
+        // points; 11.8 mm for person 1 with every vertex).
         assert!(
-            fa.vertex.mean < 0.012,
+            fa.vertex.mean < 0.0125,
             "person {index}: articulated mean {} m",
             fa.vertex.mean
         );
         assert!(
-            f1.surface.mean < 0.002,
+            f1.surface.mean < 0.0012,
             "person {index}: surface {} m",
             f1.surface.mean
         );

@@ -11,6 +11,7 @@ mod calib;
 mod capture;
 mod info;
 mod merge;
+mod register;
 mod synth;
 
 /// scanbooth: capture, merge and body-model fitting for an RGB-D scanning booth.
@@ -94,6 +95,30 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Register the MakeHuman template to a scan (articulated or rigid
+    /// start, then LARAP non-rigid ICP) and write it with the template's
+    /// topology; --batch registers every *.ply of a folder in parallel.
+    Register {
+        /// The scan: a cloud with normals or a mesh (PLY, booth world, m, upright).
+        #[arg(long, required_unless_present = "batch", conflicts_with = "batch")]
+        target: Option<PathBuf>,
+        /// Register every *.ply of this folder (NAME.landmarks.json beside a
+        /// scan is used as its landmarks).
+        #[arg(long)]
+        batch: Option<PathBuf>,
+        /// Output mesh (.ply); with --batch the output folder (created).
+        #[arg(long)]
+        out: PathBuf,
+        /// Landmarks: JSON list of {"vertex": V, "point": [x, y, z]} (m).
+        #[arg(long, conflicts_with = "batch")]
+        landmarks: Option<PathBuf>,
+        /// The start before LARAP.
+        #[arg(long, value_enum, default_value_t = InitArg::Articulated)]
+        init: InitArg,
+        /// Print the report as JSON on stdout.
+        #[arg(long)]
+        json: bool,
+    },
     /// Rig calibration tools.
     Calib {
         #[command(subcommand)]
@@ -105,6 +130,15 @@ enum Command {
         #[command(subcommand)]
         command: SynthCommand,
     },
+}
+
+/// `--init` of `scanbooth register`.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum InitArg {
+    /// Skeleton + skin posed to the scan (per-bone scales), three stages.
+    Articulated,
+    /// One rigid motion and a uniform scale of the template.
+    Rigid,
 }
 
 #[derive(Debug, Subcommand)]
@@ -207,6 +241,30 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
             fixed,
             json,
         } => merge::run(&session, &out, shot, fixed, json),
+        Command::Register {
+            target,
+            batch,
+            out,
+            landmarks,
+            init,
+            json,
+        } => {
+            use scanbooth::register::larap::batch::StartMethod;
+            let method = match init {
+                InitArg::Articulated => StartMethod::Articulated,
+                InitArg::Rigid => StartMethod::Rigid,
+            };
+            match (batch, target) {
+                (Some(dir), _) => register::batch(&dir, &out, method, json),
+                (None, Some(target)) => {
+                    register::single(&target, &out, landmarks.as_deref(), method, json)
+                }
+                (None, None) => Err(CliError {
+                    error: anyhow::anyhow!("register: give --target SCAN.ply or --batch DIR"),
+                    class: ErrorClass::BadInput,
+                }),
+            }
+        }
         Command::Capture {
             rig,
             out,

@@ -95,6 +95,9 @@ pub struct ArticulatedStage {
     pub iterations: usize,
     /// Correspondences farther than this are dropped (m).
     pub max_distance_m: f64,
+    /// Only every `vertex_stride`-th template vertex seeks a forward pair
+    /// (1: all); the coarse stages need far fewer than 13,380.
+    pub vertex_stride: usize,
 }
 
 /// Options of [`ArticulatedIcp`].
@@ -111,6 +114,9 @@ pub struct ArticulatedOptions {
     pub reverse_correspondences: bool,
     /// Every how many target points a reverse correspondence is sought.
     pub reverse_stride: usize,
+    /// At most this many reverse queries: the stride grows for large
+    /// targets (0: no cap).
+    pub max_reverse_points: usize,
     /// Weight of the reverse pairs' mean next to the forward pairs' mean.
     pub reverse_weight: f64,
     /// Pose prior on each non-root bone's rotation (m² per rad²).
@@ -150,10 +156,11 @@ pub const CMU_MB_MAJOR_BONES: &[&str] = &[
 ];
 
 impl Default for ArticulatedOptions {
-    /// Rigid + scale (15 cm, 8 iterations), major bones (8 cm, 10), every
-    /// bone (4 cm, 10); 60° normals, point-to-point weight 0.1, reverse
-    /// correspondences on (every 4th point, weight 1), rotation prior 1e-6,
-    /// bone scales on with prior 1e-4, tolerance 1e-4.
+    /// Rigid + scale (15 cm, 8 iterations, every 8th vertex), major bones
+    /// (8 cm, 10, every 4th), every bone (4 cm, 10, every 2nd); 60° normals,
+    /// point-to-point weight 0.1, reverse correspondences on (every 4th
+    /// point, at most 10,000, weight 1), rotation prior 1e-6, bone scales on
+    /// with prior 1e-4, tolerance 1e-4.
     fn default() -> Self {
         let major: Vec<String> = CMU_MB_MAJOR_BONES.iter().map(|s| s.to_string()).collect();
         ArticulatedOptions {
@@ -163,24 +170,28 @@ impl Default for ArticulatedOptions {
                     scales: false,
                     iterations: 8,
                     max_distance_m: 0.15,
+                    vertex_stride: 8,
                 },
                 ArticulatedStage {
                     free_bones: Some(major),
                     scales: false,
                     iterations: 10,
                     max_distance_m: 0.08,
+                    vertex_stride: 4,
                 },
                 ArticulatedStage {
                     free_bones: None,
                     scales: true,
                     iterations: 10,
                     max_distance_m: 0.04,
+                    vertex_stride: 2,
                 },
             ],
             max_normal_angle_deg: 60.0,
             point_to_point_weight: 0.1,
             reverse_correspondences: true,
             reverse_stride: 4,
+            max_reverse_points: 10_000,
             reverse_weight: 1.0,
             prior_rotation: 1e-6,
             bone_scales: true,
@@ -227,6 +238,12 @@ pub struct ArticulatedIteration {
     pub energy: f64,
     /// Mean distance of the kept forward pairs before the step (m).
     pub mean_distance_m: f64,
+    /// Skinning, nearest neighbours and pruning.
+    pub nn_time: std::time::Duration,
+    /// Normal equations (Jacobians).
+    pub jacobian_time: std::time::Duration,
+    /// Levenberg-Marquardt solves and energy evaluations.
+    pub solve_time: std::time::Duration,
 }
 
 /// The result of [`ArticulatedIcp::align`].
@@ -355,6 +372,19 @@ impl ArticulatedIcp {
         &self.options
     }
 
+    /// The same model with other options (checked as in [`ArticulatedIcp::new`]).
+    pub fn with_options(
+        &self,
+        options: ArticulatedOptions,
+    ) -> Result<ArticulatedIcp, ArticulatedError> {
+        let model = ArticulatedIcp {
+            options,
+            ..self.clone()
+        };
+        model.check_options()?;
+        Ok(model)
+    }
+
     fn check_options(&self) -> Result<(), ArticulatedError> {
         let o = &self.options;
         let bad = |field: String, expected: &'static str, got: String| {
@@ -380,6 +410,13 @@ impl ArticulatedIcp {
             return bad("reverse_stride".into(), "at least 1", "0".into());
         }
         for (s, stage) in o.stages.iter().enumerate() {
+            if stage.vertex_stride == 0 {
+                return bad(
+                    format!("stages[{s}].vertex_stride"),
+                    "at least 1",
+                    "0".into(),
+                );
+            }
             if !(stage.max_distance_m.is_finite() && stage.max_distance_m > 0.0) {
                 return bad(
                     format!("stages[{s}].max_distance_m"),
@@ -557,15 +594,22 @@ impl ArticulatedIcp {
             let active = self.active_mask(stage);
             let mut last_energy = f64::INFINITY;
             for _ in 0..stage.iterations {
+                let t0 = std::time::Instant::now();
                 let fk = self.forward_kinematics(&pose);
                 let (posed, posed_normals) = self.skin(&fk);
                 let posed_f: Vec<Vec3> = posed.iter().map(|p| p.as_vec3()).collect();
                 let max_sq = (stage.max_distance_m * stage.max_distance_m) as f32;
                 // Template → target.
-                let hits = tree.nearest_batch(&posed_f);
-                let mut pairs: Vec<Pair> = Vec::with_capacity(posed.len());
+                let seekers: Vec<Vec3> = posed_f
+                    .iter()
+                    .step_by(stage.vertex_stride)
+                    .copied()
+                    .collect();
+                let hits = tree.nearest_batch(&seekers);
+                let mut pairs: Vec<Pair> = Vec::with_capacity(seekers.len());
                 let mut dist_sum = 0.0;
-                for (i, hit) in hits.iter().enumerate() {
+                for (q, hit) in hits.iter().enumerate() {
+                    let i = q * stage.vertex_stride;
                     let Some(h) = hit else { continue };
                     let n = normals[h.index].as_dvec3();
                     if h.dist_sq <= max_sq && n.dot(posed_normals[i]) >= cos_max {
@@ -589,9 +633,12 @@ impl ArticulatedIcp {
                 let mut reverse_kept = 0;
                 if self.options.reverse_correspondences && self.options.reverse_weight > 0.0 {
                     let vtree = KdTree::build(&posed_f);
-                    let queries: Vec<usize> = (0..target.positions.len())
-                        .step_by(self.options.reverse_stride)
-                        .collect();
+                    let n_target = target.positions.len();
+                    let mut stride = self.options.reverse_stride;
+                    if self.options.max_reverse_points > 0 {
+                        stride = stride.max(n_target.div_ceil(self.options.max_reverse_points));
+                    }
+                    let queries: Vec<usize> = (0..n_target).step_by(stride).collect();
                     let rev: Vec<Option<Pair>> = queries
                         .par_iter()
                         .map(|&q| {
@@ -612,8 +659,12 @@ impl ArticulatedIcp {
                     let w = self.options.reverse_weight / reverse_kept.max(1) as f64;
                     pairs.extend(rev.into_iter().map(|p| Pair { weight: w, ..p }));
                 }
-                let energy_before = self.energy(&pose, &pairs, &active);
+                let nn_time = t0.elapsed();
+                let t1 = std::time::Instant::now();
                 let (jtj, jtr) = self.normal_equations(&pose, &fk, &posed, &pairs, &active);
+                let jacobian_time = t1.elapsed();
+                let t2 = std::time::Instant::now();
+                let energy_before = self.energy(&pose, &pairs, &active);
                 // Levenberg-Marquardt: raise the damping until the energy drops.
                 let mut accepted = None;
                 for _ in 0..6 {
@@ -643,6 +694,9 @@ impl ArticulatedIcp {
                     reverse_kept,
                     energy,
                     mean_distance_m: dist_sum / forward_kept as f64,
+                    nn_time,
+                    jacobian_time,
+                    solve_time: t2.elapsed(),
                 });
                 let converged = (last_energy - energy).abs() <= self.options.tolerance * energy;
                 last_energy = energy;
@@ -913,6 +967,7 @@ mod tests {
                     scales: false,
                     iterations: 60,
                     max_distance_m: 0.3,
+                    vertex_stride: 1,
                 }],
                 tolerance: 1e-9,
                 ..Default::default()

@@ -20,6 +20,7 @@
 //! ```
 use crate::error::{Classify, ErrorClass};
 
+pub mod batch;
 pub mod eval;
 pub mod icp;
 pub mod lattice;
