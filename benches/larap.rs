@@ -13,6 +13,7 @@ use scanbooth::body::pose::Poser;
 use scanbooth::body::shape::Shaper;
 use scanbooth::geom::KdTree;
 use scanbooth::register::articulated::{ArticulatedIcp, ArticulatedOptions};
+use scanbooth::register::larap::batch::{BodyRegistrar, StartMethod, registration_options};
 use scanbooth::register::larap::eval::sample_surface;
 use scanbooth::register::larap::{Constraint, LarapOptions, LarapSolver, LarapSystem, Lattice};
 use std::hint::black_box;
@@ -82,8 +83,25 @@ fn bench_larap(c: &mut Criterion) {
         ArticulatedOptions::default(),
     )
     .unwrap();
-    g.bench_function("articulated init 13380 v vs 200k points", |b| {
+    g.bench_function("articulated_init", |b| {
         b.iter(|| articulated.align(black_box(&sample.cloud), None).unwrap())
+    });
+    // The whole pipeline of `scanbooth register`: articulated start, then
+    // LARAP with registration_options() (reverse pairs), solver reused.
+    let assets_registrar = BodyRegistrar::from_assets(&assets, registration_options()).unwrap();
+    let mut pipeline_solver = assets_registrar.solver().unwrap();
+    g.bench_function("full_registration", |b| {
+        b.iter(|| {
+            assets_registrar
+                .register(
+                    &mut pipeline_solver,
+                    black_box(&sample.cloud),
+                    StartMethod::Articulated,
+                    &[],
+                    "bench",
+                )
+                .unwrap()
+        })
     });
 
     // The parts of one outer iteration.
