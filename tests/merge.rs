@@ -20,11 +20,12 @@ use scanbooth::register::{
 use std::path::PathBuf;
 
 /// Guards, not the bar: what the merge reaches at 640×480 (worst camera,
-/// with margin). The issue's bar is 0.2° and 2 mm: NOT met yet (measured
-/// 0.19° / 8.0 mm with camera 0 fixed, 0.14° / 5.7 mm with camera 3, at the
-/// camera centre; docs/registration.md).
-const MAX_ROTATION_DEG: f64 = 0.25;
-const MAX_TRANSLATION_MM: f64 = 11.0;
+/// with margin). The issue's bar is 0.2° and 2 mm: rotations meet it, the
+/// camera centre is at it (measured 0.072° / 2.00 mm with camera 0 fixed,
+/// 0.049° / 1.87 mm with camera 3, denoised symmetric point-to-plane), and
+/// the outliers + missing case misses it (below); docs/registration.md.
+const GUARD_ROTATION_DEG: f64 = 0.1;
+const GUARD_TRANSLATION_MM: f64 = 2.6;
 
 fn session(name: &str) -> (Session, Rig) {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -112,6 +113,7 @@ fn views(rig: &Rig, images: &[DepthImage], process: &ProcessOptions) -> Vec<View
             points_world: process_view(image, cam, &rig.volume, &rig.floor, process)
                 .unwrap()
                 .points_world,
+            noise: Some(scanbooth::register::gicp::DepthNoise::of_camera(cam)),
         })
         .collect()
 }
@@ -149,7 +151,7 @@ fn demo_640_merge_recovers_every_pose_whichever_camera_is_fixed() {
             out.report.iterations, out.report.termination, out.report.before, out.report.after
         );
         assert!(
-            deg < MAX_ROTATION_DEG && mm < MAX_TRANSLATION_MM,
+            deg < GUARD_ROTATION_DEG && mm < GUARD_TRANSLATION_MM,
             "{deg}° {mm} mm"
         );
         assert!(out.report.after.inlier_rmse_mm < out.report.before.inlier_rmse_mm);
@@ -218,8 +220,9 @@ fn lowres_320_merge_accuracy() {
         out.report.iterations, out.report.termination
     );
     // Guard: what 320×240 reaches (4× fewer points, coarser depth;
-    // measured 0.54° / 18.8 mm): docs/registration.md.
-    assert!(deg < 0.7 && mm < 25.0, "{deg}° {mm} mm");
+    // measured 0.345° / 13.4 mm, was 0.53° / 19.7 mm before the denoised
+    // surface): docs/registration.md.
+    assert!(deg < 0.45 && mm < 17.0, "{deg}° {mm} mm");
 }
 
 #[test]
@@ -267,10 +270,10 @@ fn outliers_and_missing_pixels_stay_within_the_bound() {
         "outliers + missing: {} iterations {:?}; errors {errors:.3?}; worst {deg:.4}° {mm:.3} mm",
         result.iterations, result.termination
     );
-    // Guard: measured 0.27° and 10.4 mm on the demo fixture of the
-    // NHANES-matched population (0.18° / 8.3 mm on the previous one); the
-    // issue asks for the 640×480 bar here too: not met.
-    assert!(deg < 0.35 && mm < 14.0, "{deg}° {mm} mm");
+    // Guard: measured 0.160° and 5.37 mm (was 0.27° / 10.4 mm before the
+    // denoised surface); the issue asks for the 640×480 bar (0.2°, 2 mm)
+    // here too: the rotation meets it, the camera centre does not.
+    assert!(deg < 0.2 && mm < 7.0, "{deg}° {mm} mm");
 }
 
 /// One slambook2 camera (intrinsics.json; the pose line tx ty tz qx qy qz qw,
@@ -317,6 +320,7 @@ fn slambook_five_real_views_align_better_after_the_merge() {
             camera: cam.id,
             camera_to_world: cam.camera_to_world().unwrap(),
             points_world: view.points_world,
+            noise: None,
         });
     }
     assert_eq!(vs.len(), 5);
@@ -496,5 +500,115 @@ fn diagnose_bias() {
                 assert!(deg < 0.05 && mm < 1.5, "exact depth: {deg}° {mm} mm");
             }
         }
+    }
+}
+
+// ---------------------------------------------------------------------------
+// Option exploration (docs/registration.md, "Closing the bias").
+
+/// `MultiviewOptions::default()` with the JSON object in `$MERGE_OPTIONS`
+/// (if any) merged over it field by field.
+fn explore_options() -> MultiviewOptions {
+    let mut value = serde_json::to_value(MultiviewOptions::default()).unwrap();
+    if let Ok(patch) = std::env::var("MERGE_OPTIONS") {
+        let patch: serde_json::Value = serde_json::from_str(&patch).unwrap();
+        for (k, v) in patch.as_object().unwrap() {
+            value[k] = v.clone();
+        }
+    }
+    serde_json::from_value(value).unwrap()
+}
+
+/// Run with `cargo test --test merge explore -- --ignored --nocapture`
+/// (`MERGE_OPTIONS='{"symmetric": false}'`, `MERGE_TRIM=2`, `MERGE_CASES=demo0,truth0,demo3,outliers,lowres`):
+/// the worst camera of each case with the given options. Prints only;
+/// the figures are asserted by the tests above.
+#[test]
+#[ignore]
+fn explore() {
+    let options = explore_options();
+    let process = ProcessOptions {
+        silhouette_trim_px: std::env::var("MERGE_TRIM").map_or(0, |v| v.parse().unwrap()),
+        ..Default::default()
+    };
+    let cases =
+        std::env::var("MERGE_CASES").unwrap_or_else(|_| "demo0,truth0,demo3,outliers".into());
+    let (demo, truth) = session("demo");
+    for case in cases.split(',') {
+        let t0 = std::time::Instant::now();
+        let (deg, mm) = match case {
+            "demo0" | "truth0" | "demo3" => {
+                let imgs = images(&demo, &truth);
+                let start = if case == "truth0" {
+                    truth.clone()
+                } else {
+                    perturb(&truth, 11, 3.0, 0.03)
+                };
+                let fixed = if case == "demo3" { 3 } else { 0 };
+                let out = merge_shot(&start, &imgs, &process, &options, fixed).unwrap();
+                let poses: Vec<RigidTransform> = out
+                    .rig
+                    .cameras
+                    .iter()
+                    .map(|c| c.camera_to_world().unwrap())
+                    .collect();
+                worst(&pose_errors(&poses, &truth, fixed as usize))
+            }
+            "lowres" => {
+                let (low, low_truth) = session("lowres-320");
+                let imgs = images(&low, &low_truth);
+                let start = perturb(&low_truth, 12, 3.0, 0.03);
+                let out = merge_shot(&start, &imgs, &process, &options, 0).unwrap();
+                let poses: Vec<RigidTransform> = out
+                    .rig
+                    .cameras
+                    .iter()
+                    .map(|c| c.camera_to_world().unwrap())
+                    .collect();
+                worst(&pose_errors(&poses, &low_truth, 0))
+            }
+            "outliers" => {
+                let mut imgs = images(&demo, &truth);
+                let recorded = perturb(&truth, 13, 3.0, 0.03);
+                let mut rng = ChaCha8Rng::seed_from_u64(14);
+                for img in &mut imgs {
+                    for d in &mut img.data {
+                        if rng.random_range(0.0..1.0) < 0.3 {
+                            *d = 0;
+                        }
+                    }
+                }
+                let mut vs = views(&recorded, &imgs, &process);
+                for v in &mut vs {
+                    let cloud = &mut v.points_world;
+                    let b = cloud.bounds().unwrap();
+                    let count = cloud.len() / 5;
+                    let normals = cloud.normals.as_mut().unwrap();
+                    for _ in 0..count {
+                        let p = Vec3::new(
+                            rng.random_range(b.min.x..b.max.x),
+                            rng.random_range(b.min.y..b.max.y),
+                            rng.random_range(b.min.z..b.max.z),
+                        );
+                        let n = Vec3::new(
+                            rng.random_range(-1.0f32..1.0),
+                            rng.random_range(-1.0f32..1.0),
+                            rng.random_range(-1.0f32..1.0),
+                        )
+                        .normalize_or(Vec3::Y);
+                        cloud.positions.push(p);
+                        normals.push(n);
+                    }
+                    cloud.camera_ids = None;
+                }
+                let result = refine_views(&vs, 0, &options).unwrap();
+                worst(&pose_errors(&result.camera_to_world, &truth, 0))
+            }
+            other => panic!("unknown case {other}"),
+        };
+        eprintln!(
+            "EXPLORE {case:9}: worst {deg:.4}° {mm:.2} mm ({:.1} s)",
+            t0.elapsed().as_secs_f64()
+        );
     }
 }

@@ -10,6 +10,10 @@
 //!   without a point (holes, out of range) are ignored. A plane keeps its
 //!   pixels unless it is seen at more than ≈ 86.4° incidence
 //!   (`tan θ > 0.03·fx` for fx = 525 px).
+//! - **Silhouette** ([`near_silhouette`]): points within a few pixels of
+//!   their surface's outline in their own image (against empty background
+//!   or in front of a farther surface), where the sensor's lateral jitter
+//!   and the mixed returns displace the surface one way only.
 //! - The depth range `[depth_min, depth_max]` is already applied by
 //!   [`super::backproject()`].
 //! - **Booth volume** ([`crop_to_volume`]): world-frame points outside the
@@ -108,6 +112,58 @@ pub fn remove_flying_pixels(view: &mut BackprojectedView, max_relative_jump: f64
     retain_view(view, &keep)
 }
 
+/// Per point of the view, whether it lies within `trim_px` pixels
+/// (Chebyshev distance, ≥ 1) of its surface's silhouette in its own image: a
+/// pixel at distance ≤ `trim_px + 1` is background (inside the image, it
+/// and its 8 neighbours have no point, so isolated holes such as random
+/// missing pixels do not count), or a pixel at distance ≤ `trim_px` has a
+/// point farther than `z·(1 + max_relative_jump)` (the surface behind an
+/// occluding edge).
+/// With `trim_px = 1` the outermost pixel of a body against empty
+/// background is flagged. `trim_px = 0` flags nothing.
+pub fn near_silhouette(
+    view: &BackprojectedView,
+    trim_px: u32,
+    max_relative_jump: f64,
+) -> Vec<bool> {
+    if trim_px == 0 {
+        return vec![false; view.len()];
+    }
+    let grid = pixel_lookup(view);
+    let (w, h) = (view.width as i64, view.height as i64);
+    let has = |u: i64, v: i64| -> Option<u32> {
+        if u < 0 || v < 0 || u >= w || v >= h {
+            return None;
+        }
+        grid.get((v * w + u) as usize).copied().flatten()
+    };
+    // Outside the image is neither background nor surface: the border of
+    // the frame is no silhouette.
+    let background = |u: i64, v: i64| -> bool {
+        u >= 0
+            && v >= 0
+            && u < w
+            && v < h
+            && (-1..=1).all(|dv| (-1..=1).all(|du| has(u + du, v + dv).is_none()))
+    };
+    let z = |i: u32| f64::from(view.points_camera.positions[i as usize].z);
+    let r = i64::from(trim_px) + 1;
+    view.pixel_index
+        .iter()
+        .enumerate()
+        .map(|(i, &k)| {
+            let (u, v) = (i64::from(k) % w.max(1), i64::from(k) / w.max(1));
+            let far = z(i as u32) * (1.0 + max_relative_jump);
+            (-r..=r).any(|dv| {
+                (-r..=r).any(|du| match has(u + du, v + dv) {
+                    Some(j) => du.abs().max(dv.abs()) < r && z(j) > far,
+                    None => background(u + du, v + dv),
+                })
+            })
+        })
+        .collect()
+}
+
 /// Drops world-frame points outside `volume` (inclusive bounds); returns how
 /// many were dropped.
 pub fn crop_to_volume(cloud_world: &mut PointCloud, volume: &BoothVolume) -> usize {
@@ -120,4 +176,72 @@ pub fn crop_to_volume(cloud_world: &mut PointCloud, volume: &BoothVolume) -> usi
         })
         .collect();
     retain_cloud(cloud_world, &keep)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Vec3;
+
+    /// A 20×20 image with a point (depth `square(u, v)`, m) where it is
+    /// `Some`.
+    fn view(square: impl Fn(u32, u32) -> Option<f32>) -> BackprojectedView {
+        let (w, h) = (20u32, 20u32);
+        let mut positions = Vec::new();
+        let mut pixel_index = Vec::new();
+        for v in 0..h {
+            for u in 0..w {
+                if let Some(z) = square(u, v) {
+                    positions.push(Vec3::new(u as f32 * 0.003, v as f32 * 0.003, z));
+                    pixel_index.push(v * w + u);
+                }
+            }
+        }
+        BackprojectedView {
+            camera: 0,
+            width: w,
+            height: h,
+            points_camera: PointCloud::from_positions(positions),
+            pixel_index,
+            skipped_zero: 0,
+            skipped_range: 0,
+            skipped_undistort: 0,
+        }
+    }
+
+    /// Trimming 1 px flags exactly the square's outer ring (36 of 100
+    /// points) — an isolated hole does not count as background — and 2 px
+    /// the two outer rings (64); 0 flags nothing. A farther surface next to
+    /// the square flags the square's edge in front of it, not the farther
+    /// surface.
+    #[test]
+    fn near_silhouette_flags_the_outline_not_isolated_holes() {
+        let inside = |u: u32, v: u32| (5..15).contains(&u) && (5..15).contains(&v);
+        let square = view(|u, v| (inside(u, v) && (u, v) != (9, 9)).then_some(1.0));
+        assert_eq!(square.len(), 99);
+        let count = |k| {
+            near_silhouette(&square, k, 0.03)
+                .iter()
+                .filter(|&&e| e)
+                .count()
+        };
+        assert_eq!(count(0), 0);
+        assert_eq!(count(1), 36);
+        assert_eq!(count(2), 64);
+        // A wall at 2 m filling the rest of the image: the square's outer
+        // ring is in front of it (flagged), the wall is not.
+        let walled = view(|u, v| Some(if inside(u, v) { 1.0 } else { 2.0 }));
+        let flags = near_silhouette(&walled, 1, 0.03);
+        let (mut square_flagged, mut wall_flagged) = (0, 0);
+        for (k, f) in walled.pixel_index.iter().zip(&flags) {
+            if *f {
+                if inside(k % 20, k / 20) {
+                    square_flagged += 1;
+                } else {
+                    wall_flagged += 1;
+                }
+            }
+        }
+        assert_eq!((square_flagged, wall_flagged), (36, 0));
+    }
 }

@@ -23,8 +23,8 @@ pub use backproject::{
     backproject, backproject_with, distort_normalized, undistort_normalized,
 };
 pub use filters::{
-    DEFAULT_MAX_RELATIVE_JUMP, crop_to_volume, pixel_lookup, remove_flying_pixels, retain_cloud,
-    retain_view,
+    DEFAULT_MAX_RELATIVE_JUMP, crop_to_volume, near_silhouette, pixel_lookup, remove_flying_pixels,
+    retain_cloud, retain_view,
 };
 pub use floor::{FloorFit, FloorOptions, Plane, find_floor, remove_floor, remove_plane_band};
 pub use normals::estimate_grid_normals;

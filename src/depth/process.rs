@@ -3,7 +3,8 @@
 //!
 //! [`process_view`] chains, in this order: back-projection with the camera's
 //! range ([`super::backproject()`]) → flying-pixel removal
-//! ([`super::filters::remove_flying_pixels`]) → grid normals
+//! ([`super::filters::remove_flying_pixels`]) → optional silhouette trim
+//! ([`super::filters::near_silhouette`]) → grid normals
 //! ([`super::normals::estimate_grid_normals`]) → world frame
 //! (`camera_to_world`) → floor search ([`super::floor::find_floor`], on the
 //! whole view: inside the volume a high camera sees too little floor) →
@@ -13,7 +14,9 @@
 //! one is either kept or removed by exactly one step
 //! ([`ProcessStats::accounted`]).
 
-use super::filters::{DEFAULT_MAX_RELATIVE_JUMP, crop_to_volume, remove_flying_pixels};
+use super::filters::{
+    DEFAULT_MAX_RELATIVE_JUMP, crop_to_volume, near_silhouette, remove_flying_pixels, retain_view,
+};
 use super::floor::{FloorFit, FloorOptions, find_floor, remove_plane_band};
 use super::normals::estimate_grid_normals;
 use super::voxel::VoxelGrid;
@@ -36,6 +39,9 @@ pub struct ProcessOptions {
     pub crop_to_volume: bool,
     /// Seed of the floor RANSAC (default 0).
     pub seed: u64,
+    /// Drop points within this many pixels of their silhouette in their
+    /// own image ([`super::filters::near_silhouette`]; default 0: none).
+    pub silhouette_trim_px: u32,
 }
 
 impl Default for ProcessOptions {
@@ -46,6 +52,7 @@ impl Default for ProcessOptions {
             floor: true,
             crop_to_volume: true,
             seed: 0,
+            silhouette_trim_px: 0,
         }
     }
 }
@@ -63,6 +70,8 @@ pub struct ProcessStats {
     pub undistort_failed: usize,
     /// Flying pixels.
     pub flying: usize,
+    /// Points near their silhouette (`silhouette_trim_px`).
+    pub silhouette: usize,
     /// Points without a grid normal.
     pub no_normal: usize,
     /// Points outside the booth volume.
@@ -84,6 +93,7 @@ impl ProcessStats {
                 + self.out_of_range
                 + self.undistort_failed
                 + self.flying
+                + self.silhouette
                 + self.no_normal
                 + self.outside_volume
                 + self.floor
@@ -148,6 +158,11 @@ pub fn process_view(
         ..Default::default()
     };
     stats.flying = remove_flying_pixels(&mut view, options.max_relative_jump);
+    if options.silhouette_trim_px > 0 {
+        let edge = near_silhouette(&view, options.silhouette_trim_px, options.max_relative_jump);
+        let keep: Vec<bool> = edge.iter().map(|e| !e).collect();
+        stats.silhouette = retain_view(&mut view, &keep);
+    }
     stats.no_normal = estimate_grid_normals(&mut view);
     let mut cloud = view.to_world_for(camera)?;
     // The floor is searched before the volume crop: a high camera sees

@@ -240,6 +240,32 @@ impl<'a> IcpTarget<'a> {
         Some(grid)
     }
 
+    /// The nearest target point to `q` (m, target frame) within
+    /// `max_distance` (m): its index and squared distance (m²). Asks the
+    /// occupancy grid first, as [`PointToPlane::equations`] does.
+    pub(crate) fn nearest_within(&self, q: DVec3, max_distance: f64) -> Option<(usize, f64)> {
+        let occupancy = self.occupancy(max_distance)?;
+        if !occupancy.may_have_neighbour(q) {
+            return None;
+        }
+        let hit = self.tree.nearest(q.as_vec3())?;
+        let d_sq = (q - self.positions[hit.index].as_dvec3()).length_squared();
+        (d_sq <= max_distance * max_distance).then_some((hit.index, d_sq))
+    }
+
+    /// Target point `index` (m, target frame).
+    pub(crate) fn position(&self, index: usize) -> DVec3 {
+        self.positions[index].as_dvec3()
+    }
+
+    /// The unit normal of target point `index`, `None` if it is not a
+    /// finite non-zero vector.
+    pub(crate) fn normal(&self, index: usize) -> Option<DVec3> {
+        let n = self.normals.get(index)?.as_dvec3();
+        let len = n.length();
+        (len.is_finite() && len > 0.0).then(|| n / len)
+    }
+
     /// Number of target points in the tree (finite ones).
     pub fn len(&self) -> usize {
         self.tree.len()

@@ -3,6 +3,8 @@
 //! ICP of the template to a scan.
 //!
 //! - [`robust`]: robust kernels ([`Kernel`]) as IRLS weights.
+//! - [`gicp`]: plane-to-plane residuals with per-point covariances (plane
+//!   + depth sensor noise) for the multi-view merge.
 //! - [`icp`]: pairwise point-to-plane ICP with Open3D `registration_icp`
 //!   semantics (fitness = inlier correspondences / source points, inlier
 //!   RMSE = RMS point-to-point distance of the inliers), a coarse-to-fine
@@ -20,6 +22,7 @@
 //! report fields in millimetres and degrees where their names say so.
 
 pub mod articulated;
+pub mod gicp;
 pub mod icp;
 pub mod larap;
 pub mod multiview;
@@ -32,7 +35,7 @@ pub use icp::{
 };
 pub use multiview::{
     AlignmentStats, CameraReport, MergeOutput, MergeReport, MultiviewOptions, MultiviewResult,
-    View, merge_session, merge_shot, refine_views,
+    Objective, View, merge_session, merge_shot, refine_views,
 };
 pub use robust::Kernel;
 

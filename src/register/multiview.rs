@@ -20,6 +20,7 @@
 //! contribute (they do not overlap under the current estimate); a view that
 //! has no contributing pair keeps its correction for that iteration.
 
+use super::gicp::{DepthNoise, PlaneCovariance, plane_to_plane_equations, point_covariances};
 use super::icp::{
     IcpTarget, NormalEquations, PointToPlane, Stage, Termination, exp_update,
     relative_change_small, solve_spd, update_is_small, validate_common,
@@ -43,6 +44,28 @@ pub struct View {
     pub camera_to_world: RigidTransform,
     /// World-frame points (m) with unit normals (required).
     pub points_world: PointCloud,
+    /// The camera's depth noise, for the plane-to-plane objective's
+    /// per-point covariances (`None`: plane covariances alone).
+    pub noise: Option<DepthNoise>,
+}
+
+/// The residual the joint refinement minimises.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Objective {
+    /// Point-to-plane distance (symmetric normal if `symmetric`).
+    #[default]
+    PointToPlane,
+    /// Plane-to-plane with per-point covariances (generalized ICP,
+    /// [`super::gicp`]): plane + sensor noise.
+    PlaneToPlane,
+}
+
+fn default_plane() -> PlaneCovariance {
+    PlaneCovariance {
+        tangent_m: 0.05,
+        normal_m: 0.0005,
+    }
 }
 
 /// Settings of [`refine_views`].
@@ -86,6 +109,17 @@ pub struct MultiviewOptions {
     /// mean of both views' normals instead of the target's alone.
     #[serde(default)]
     pub symmetric: bool,
+    /// The residual minimised.
+    #[serde(default)]
+    pub objective: Objective,
+    /// The plane part of each point's covariance (plane-to-plane only).
+    #[serde(default = "default_plane")]
+    pub plane: PlaneCovariance,
+    /// Refinement points moved onto their neighbourhood's fitted plane
+    /// (the `normal_radius` one) before use: a denoised surface. They stay
+    /// as measured in the merged cloud.
+    #[serde(default)]
+    pub denoise: bool,
 }
 
 fn default_incidence() -> f64 {
@@ -94,7 +128,9 @@ fn default_incidence() -> f64 {
 
 impl Default for MultiviewOptions {
     /// The booth schedule: from 12 cm (a few degrees of calibration error
-    /// move a body 1.5 m away by several cm) down to 1 cm, Huber then Tukey.
+    /// move a body 1.5 m away by several cm) down to 1 cm, Huber then Tukey;
+    /// symmetric point-to-plane on a denoised surface (2.5 cm neighbourhood
+    /// planes), the combination that measured best (docs/registration.md).
     fn default() -> Self {
         let stage = |d: f64, it: usize, kernel: Kernel| Stage {
             max_correspondence_distance: d,
@@ -116,9 +152,12 @@ impl Default for MultiviewOptions {
             relative_rmse: 1e-4,
             min_update_rad: 1e-6,
             min_update_m: 1e-6,
-            normal_radius: 0.02,
+            normal_radius: 0.025,
             max_incidence_deg: 90.0,
             symmetric: true,
+            objective: Objective::PointToPlane,
+            plane: default_plane(),
+            denoise: true,
         }
     }
 }
@@ -228,6 +267,8 @@ struct Problem<'a> {
     strides: Vec<usize>,
     cos: Option<f64>,
     symmetric: bool,
+    /// Per view, per point covariances (plane-to-plane only).
+    covariances: Option<Vec<Vec<glam::DMat3>>>,
 }
 
 impl Problem<'_> {
@@ -253,6 +294,24 @@ impl Problem<'_> {
                     stride: self.strides[a],
                 };
                 let a_to_b = deltas[b].inverse().compose(&deltas[a]);
+                if let (Some(cov), Some(normals)) = (
+                    &self.covariances,
+                    self.views[a].points_world.normals.as_deref(),
+                ) {
+                    return plane_to_plane_equations(
+                        &self.views[a].points_world.positions,
+                        normals,
+                        &cov[a],
+                        self.strides[a],
+                        &self.targets[b],
+                        &cov[b],
+                        &a_to_b,
+                        &deltas[b],
+                        distance,
+                        self.cos,
+                        kernel,
+                    );
+                }
                 p2p.equations_with(
                     &self.targets[b],
                     &a_to_b,
@@ -362,7 +421,11 @@ pub fn refine_views(
             .iter()
             .map(|v| {
                 let cloud = if options.normal_radius > 0.0 {
-                    with_neighbourhood_normals(&v.points_world, options.normal_radius)
+                    with_neighbourhood_normals(
+                        &v.points_world,
+                        options.normal_radius,
+                        options.denoise,
+                    )
                 } else {
                     v.points_world.clone()
                 };
@@ -399,6 +462,26 @@ pub fn refine_views(
         cos: (options.max_normal_angle_deg < 180.0)
             .then(|| options.max_normal_angle_deg.to_radians().cos()),
         symmetric: options.symmetric,
+        covariances: (options.objective == Objective::PlaneToPlane).then(|| {
+            views
+                .iter()
+                .map(|v| {
+                    v.points_world
+                        .normals
+                        .as_deref()
+                        .map(|normals| {
+                            point_covariances(
+                                &v.points_world.positions,
+                                normals,
+                                &v.camera_to_world,
+                                v.noise.as_ref(),
+                                &options.plane,
+                            )
+                        })
+                        .unwrap_or_default()
+                })
+                .collect()
+        }),
     };
     let n = views.len();
     // Free unknowns: every view but the fixed one, in order.
@@ -620,19 +703,23 @@ const MIN_NORMAL_NEIGHBOURS: usize = 6;
 /// the camera). Points with fewer than [`MIN_NORMAL_NEIGHBOURS`] neighbours,
 /// non-finite points and degenerate neighbourhoods keep their input normal.
 /// A cloud without normals is returned unchanged.
-pub(crate) fn with_neighbourhood_normals(cloud: &PointCloud, radius: f64) -> PointCloud {
+pub(crate) fn with_neighbourhood_normals(
+    cloud: &PointCloud,
+    radius: f64,
+    project: bool,
+) -> PointCloud {
     let Some(input) = cloud.normals.as_deref() else {
         return cloud.clone();
     };
     let tree = crate::geom::KdTree::build(&cloud.positions);
-    let normals: Vec<glam::Vec3> = cloud
+    let fitted: Vec<(glam::Vec3, glam::Vec3)> = cloud
         .positions
         .par_iter()
         .zip(input)
         .map(|(p, n_in)| {
             let hits = tree.within_radius(*p, radius as f32);
             if hits.len() < MIN_NORMAL_NEIGHBOURS {
-                return *n_in;
+                return (*p, *n_in);
             }
             let mut mean = glam::DVec3::ZERO;
             for h in &hits {
@@ -650,24 +737,28 @@ pub(crate) fn with_neighbourhood_normals(cloud: &PointCloud, radius: f64) -> Poi
             order.sort_by(|&i, &j| eigen.eigenvalues[i].total_cmp(&eigen.eigenvalues[j]));
             // A line or a single point has no plane.
             if eigen.eigenvalues[order[1]].is_nan() || eigen.eigenvalues[order[1]] <= 0.0 {
-                return *n_in;
+                return (*p, *n_in);
             }
             let e = eigen.eigenvectors.column(order[0]);
             let n = glam::DVec3::new(e[0], e[1], e[2]);
             let len = n.length();
             if !(len.is_finite() && len > 0.0) {
-                return *n_in;
+                return (*p, *n_in);
             }
             let n = n / len;
-            if n.dot(n_in.as_dvec3()) < 0.0 {
-                (-n).as_vec3()
+            let n = if n.dot(n_in.as_dvec3()) < 0.0 { -n } else { n };
+            let pd = p.as_dvec3();
+            let moved = if project {
+                pd - n * n.dot(pd - mean)
             } else {
-                n.as_vec3()
-            }
+                pd
+            };
+            (moved.as_vec3(), n.as_vec3())
         })
         .collect();
     PointCloud {
-        normals: Some(normals),
+        positions: fitted.iter().map(|f| f.0).collect(),
+        normals: Some(fitted.iter().map(|f| f.1).collect()),
         ..cloud.clone()
     }
 }
@@ -731,6 +822,7 @@ pub fn merge_shot(
                 camera: camera.id,
                 camera_to_world: pose,
                 points_world: view.points_world,
+                noise: Some(DepthNoise::of_camera(camera)),
             })
         })
         .collect::<Result<Vec<View>, RegisterError>>()?;
@@ -797,7 +889,7 @@ mod tests {
             normals: Some(normals),
             ..Default::default()
         };
-        let out = with_neighbourhood_normals(&cloud, 0.012);
+        let out = with_neighbourhood_normals(&cloud, 0.012, false);
         let n = out.normals.as_ref().unwrap();
         assert_eq!(n.len(), 400);
         for v in n {
@@ -807,8 +899,46 @@ mod tests {
             );
         }
         // Too small a radius (no neighbour besides the point): input kept.
-        let same = with_neighbourhood_normals(&cloud, 0.001);
+        let same = with_neighbourhood_normals(&cloud, 0.001, false);
         assert_eq!(same.normals, cloud.normals);
+    }
+
+    /// A grid on z = 1 with ±2 mm of alternating noise along z: denoised,
+    /// every interior point lies within 0.3 mm of the plane (its
+    /// neighbourhood's fitted plane), while without `project` the noise stays.
+    #[test]
+    fn denoise_projects_points_onto_their_neighbourhood_plane() {
+        let mut positions = Vec::new();
+        for i in 0..30 {
+            for j in 0..30 {
+                let noise = if (i + j) % 2 == 0 { 0.002 } else { -0.002 };
+                positions.push(Vec3::new(i as f32 * 0.005, j as f32 * 0.005, 1.0 + noise));
+            }
+        }
+        let cloud = PointCloud {
+            normals: Some(vec![Vec3::new(0.0, 0.0, -1.0); positions.len()]),
+            positions,
+            ..Default::default()
+        };
+        let radius = 0.025;
+        let denoised = with_neighbourhood_normals(&cloud, radius, true);
+        let kept = with_neighbourhood_normals(&cloud, radius, false);
+        let interior = |p: &Vec3| {
+            p.x > radius as f32
+                && p.x < 0.145 - radius as f32
+                && p.y > radius as f32
+                && p.y < 0.145 - radius as f32
+        };
+        let mut checked = 0;
+        for (d, k) in denoised.positions.iter().zip(&kept.positions) {
+            if interior(k) {
+                assert!((d.z - 1.0).abs() < 3e-4, "{d}");
+                assert!(((k.z - 1.0).abs() - 0.002).abs() < 1e-6);
+                assert!((d.x - k.x).abs() < 1e-4 && (d.y - k.y).abs() < 1e-4);
+                checked += 1;
+            }
+        }
+        assert_eq!(checked, 18 * 18);
     }
 
     /// Points whose normal is 30° / 80° from the ray to the camera: a 65°
