@@ -1,6 +1,6 @@
 //! Encoding benchmarks: encode and decode of one 13380-vertex body mesh per
 //! encoding (vertex, global, local), plus the instance skeleton alone. The
-//! fits (joint regressor ≈ 5 s, bone offset regressor) run once at setup
+//! joint regressor fit (≈ 5 s) runs once at setup
 //! and are not measured.
 //!
 //! Needs the MakeHuman cache (`fixtures/makehuman/fetch`).
@@ -13,7 +13,7 @@ use scanbooth::body::shape::Shaper;
 use scanbooth::model::encoding::{Encoding, PoseTarget};
 use scanbooth::model::global::{GlobalEncoding, Unpose};
 use scanbooth::model::instance::SkeletonEmbedding;
-use scanbooth::model::local::{LocalEncoding, OffsetFitOptions, OffsetRegressor, training_bodies};
+use scanbooth::model::local::LocalEncoding;
 use scanbooth::model::vertex::VertexEncoding;
 use std::hint::black_box;
 
@@ -37,15 +37,7 @@ fn bench_encodings(c: &mut Criterion) {
         poser.weights(),
         &template_skeleton,
         &template_body,
-    )
-    .unwrap();
-    let training = training_bodies(&shaper, &poser, 10, 5).unwrap();
-    let offsets = OffsetRegressor::fit(
-        &embedding,
-        poser.weights(),
-        &template_body,
-        &training,
-        &OffsetFitOptions::default(),
+        &[],
     )
     .unwrap();
     // One LBS-posed body in a relaxed pose.
@@ -74,7 +66,7 @@ fn bench_encodings(c: &mut Criterion) {
             )
             .unwrap(),
         ),
-        Box::new(LocalEncoding::new(embedding.clone(), poser.weights().clone(), offsets).unwrap()),
+        Box::new(LocalEncoding::new(embedding.clone(), poser.weights().clone(), None).unwrap()),
     ];
     for enc in &encodings {
         let e = enc.encode(&mesh).unwrap();

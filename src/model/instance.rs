@@ -14,9 +14,9 @@
 //! the template). The weights `c` make `d` a second-moment direction that
 //! leans towards `X⁰` and is dominated by the vertices moving rigidly with
 //! the bone (`w²`). The frame's X axis is `d_j` made perpendicular to Y and
-//! turned about Y by a fixed angle `φ_j`, chosen once on the template so
-//! that there the frame's X is the rig's rest X (projected perpendicular to
-//! the regressed Y); `Z = X × Y`.
+//! turned about Y by a fixed angle `φ_j`, chosen once so that on
+//! calibration rest bodies the frame's X is on average (circular mean) the
+//! rig's rest X projected perpendicular to the regressed Y; `Z = X × Y`.
 //!
 //! **Canonical structure.** Each bone has a fixed rest rotation in its
 //! parent's frame, the template's rig rest rotation (`rest_bone_to_parent`
@@ -86,13 +86,20 @@ impl SkeletonEmbedding {
     /// Builds the embedding of `rig` from its fitted `regressor`, its skin
     /// weights on the body vertices, the rig's skeleton on the template
     /// (`template_skeleton`, [`Skeleton::from_rig`] of the base mesh) and
-    /// the template's body vertices (world, m).
+    /// the template's body vertices (world, m). The roll offsets `φ` are
+    /// calibrated on `calibration`: rest bodies (body vertices) with their
+    /// rig skeletons ([`Skeleton::from_rig`] of the shaped mesh), e.g. a few
+    /// bodies of a training population; empty = the template alone. (The
+    /// raw base mesh is outside the population the joint regressor is
+    /// fitted on: its regressed joints are up to 2 cm off the rig's, so it
+    /// calibrates short bones poorly; `docs/model.md`.)
     pub fn new(
         rig: &RigFile,
         regressor: JointRegressor,
         weights: &SkinWeights,
         template_skeleton: &Skeleton,
         template_body: &[Vec3],
+        calibration: &[(&[Vec3], &Skeleton)],
     ) -> Result<SkeletonEmbedding, EncodingError> {
         let n = rig.bones.len();
         check_len("template skeleton bones", n, template_skeleton.len())?;
@@ -158,15 +165,30 @@ impl SkeletonEmbedding {
                 .collect(),
             canonical_root_head: template_skeleton.bones[0].head,
         };
-        // φ_j: turn the reference X onto the rig's rest X on the template.
-        let sk0 = emb.embed(template_body)?;
-        for (j, bone) in template_skeleton.bones.iter().enumerate() {
-            let f = sk0.bone_to_world[j].rotation;
-            let y = f.y_axis;
-            let x_ref = f.x_axis;
-            let rest_x = bone.bone_to_world.rotation.x_axis;
-            let rest_x = (rest_x - rest_x.dot(y) * y).normalize();
-            emb.roll_offsets[j] = x_ref.cross(rest_x).dot(y).atan2(x_ref.dot(rest_x));
+        // φ_j: turn the reference X onto the rig's rest X, averaged (as a
+        // circular mean) over the calibration bodies, or the template alone.
+        let template_pair = [(template_body, template_skeleton)];
+        let bodies: &[(&[Vec3], &Skeleton)] = if calibration.is_empty() {
+            &template_pair
+        } else {
+            calibration
+        };
+        let mut sums = vec![(0.0f64, 0.0f64); n];
+        for (body, rig_skeleton) in bodies {
+            check_len("calibration skeleton bones", n, rig_skeleton.len())?;
+            let sk = emb.embed(body)?;
+            for (j, bone) in rig_skeleton.bones.iter().enumerate() {
+                let f = sk.bone_to_world[j].rotation;
+                let y = f.y_axis;
+                let x_ref = f.x_axis;
+                let rest_x = bone.bone_to_world.rotation.x_axis;
+                let rest_x = (rest_x - rest_x.dot(y) * y).normalize_or_zero();
+                sums[j].0 += x_ref.cross(rest_x).dot(y);
+                sums[j].1 += x_ref.dot(rest_x);
+            }
+        }
+        for (phi, (s, c)) in emb.roll_offsets.iter_mut().zip(sums) {
+            *phi = s.atan2(c);
         }
         Ok(emb)
     }

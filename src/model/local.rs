@@ -19,8 +19,8 @@
 //! Since `M_p` is rigid and `Σ a = 1`, `Σ a M_p v = M_p Σ a v`, so this is a
 //! joint regressor evaluated in the parent's frame, restricted to vertices
 //! that the parent carries (weight ≥ [`OffsetFitOptions::min_weight`]). The
-//! support is the `support_k` such vertices nearest to the head on the
-//! template; `a` minimises `Σ_b ‖Σ_k a_k y_bk − o_b‖² + λ‖a‖²` over training
+//! support is the `⌈K/8⌉` such vertices nearest to the head in each octant
+//! around it on the template; `a` minimises `Σ_b ‖Σ_k a_k y_bk − o_b‖² + λ‖a‖²` over training
 //! meshes (rest and LBS-posed bodies, [`training_bodies`]) with `o_b` the
 //! offset of the instance skeleton embedded in mesh b; KKT solution `a =
 //! (H + λI)⁻¹1 / 1ᵀ(H + λI)⁻¹1`, `H = Σ_b D_bᵀ D_b`, `D_b` the 3 × K offsets
@@ -45,21 +45,24 @@ use serde::{Deserialize, Serialize};
 /// How to fit an [`OffsetRegressor`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct OffsetFitOptions {
-    /// Support size per bone (nearest parent vertices to the head).
+    /// Support size per bone: the `⌈K/8⌉` parent vertices nearest to the
+    /// head on the template in each octant around it.
     pub support_k: usize,
-    /// Minimum skin weight on the parent for a support vertex.
+    /// Minimum skin weight on the parent for a support vertex (lowered to
+    /// half the parent's largest weight for a parent that carries no vertex
+    /// that much).
     pub min_weight: f64,
     /// Ridge λ (m²), > 0.
     pub ridge: f64,
 }
 
 impl Default for OffsetFitOptions {
-    /// K = 128, weight ≥ 0.5, λ = 1e-9 m².
+    /// K = 48, weight ≥ 0.5, λ = 1e-7 m² (measured: `docs/model.md`).
     fn default() -> Self {
         OffsetFitOptions {
-            support_k: 128,
+            support_k: 48,
             min_weight: 0.5,
-            ridge: 1e-9,
+            ridge: 1e-7,
         }
     }
 }
@@ -104,24 +107,36 @@ impl OffsetRegressor {
             .map(|c| match embedding.parent(c) {
                 None => Ok(Vec::new()),
                 Some(p) => {
-                    let mut cand: Vec<(f64, u32)> = (0..template_body.len())
-                        .filter(|&k| weights.weight(k, p) >= options.min_weight)
-                        .map(|k| {
-                            (
-                                template_body[k].as_dvec3().distance_squared(sk0.heads[c]),
-                                k as u32,
-                            )
-                        })
-                        .collect();
-                    cand.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-                    cand.truncate(options.support_k);
+                    // Bones carried only partly by their parent (cmu_mb's
+                    // `Neck1` under `Neck`) get half the parent's largest
+                    // weight as the threshold instead.
+                    let max_w = (0..template_body.len())
+                        .map(|k| weights.weight(k, p))
+                        .fold(0.0, f64::max);
+                    let threshold = options.min_weight.min(0.5 * max_w);
+                    // ⌈K/8⌉ nearest per octant around the head (an interior
+                    // joint is surrounded, not extrapolated from one side).
+                    let head = sk0.heads[c];
+                    let mut bins: [Vec<(f64, u32)>; 8] = Default::default();
+                    for (k, v) in template_body.iter().enumerate() {
+                        if threshold > 0.0 && weights.weight(k, p) >= threshold {
+                            let d = v.as_dvec3() - head;
+                            let o = usize::from(d.x >= 0.0)
+                                | usize::from(d.y >= 0.0) << 1
+                                | usize::from(d.z >= 0.0) << 2;
+                            bins[o].push((d.length_squared(), k as u32));
+                        }
+                    }
+                    let per = options.support_k.div_ceil(8);
+                    let mut cand: Vec<(f64, u32)> = Vec::new();
+                    for mut bin in bins {
+                        bin.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                        cand.extend(bin.into_iter().take(per));
+                    }
                     if cand.is_empty() {
                         return Err(EncodingError::Fit {
                             what: format!("offset of bone `{}`", embedding.bone_names[c]),
-                            reason: format!(
-                                "its parent has no vertex of weight ≥ {}",
-                                options.min_weight
-                            ),
+                            reason: format!("its parent has no vertex of weight ≥ {threshold}"),
                         });
                     }
                     Ok(cand.into_iter().map(|(_, k)| k).collect())
@@ -224,7 +239,7 @@ pub fn training_bodies(
 pub struct LocalEncoding {
     embedding: SkeletonEmbedding,
     weights: SkinWeights,
-    offsets: OffsetRegressor,
+    offsets: Option<OffsetRegressor>,
     /// First influence slot of each vertex (prefix sums of influence counts).
     starts: Vec<usize>,
     /// Per bone: (feature index of x_kp, a_k / w_kp).
@@ -233,13 +248,16 @@ pub struct LocalEncoding {
 
 impl LocalEncoding {
     /// The encoding over `weights` (the model rig's, on the body vertices)
-    /// with the skeleton `embedding` and bone `offsets`. Errors when counts
-    /// disagree or the offset regressor names a vertex the parent does not
-    /// weigh.
+    /// with the skeleton `embedding`. Bone offsets: `Some(regressor)` derives
+    /// them from the bone vertices (module docs); `None` carries them as 3 ×
+    /// bones extra features after the bone vertices (the encoder's own
+    /// offsets; see `docs/model.md` for why this is the default the tests
+    /// use). Errors when counts disagree or the offset regressor names a
+    /// vertex the parent does not weigh.
     pub fn new(
         embedding: SkeletonEmbedding,
         weights: SkinWeights,
-        offsets: OffsetRegressor,
+        offsets: Option<OffsetRegressor>,
     ) -> Result<LocalEncoding, EncodingError> {
         let n = embedding.bone_count();
         check_len("skin weight bones", n, weights.bone_count())?;
@@ -248,7 +266,11 @@ impl LocalEncoding {
             embedding.body_vertex_count(),
             weights.vertex_count(),
         )?;
-        check_len("offset regressor bones", n, offsets.bones.len())?;
+        let empty = OffsetRegressor {
+            bones: vec![Vec::new(); n],
+        };
+        let regressor = offsets.as_ref().unwrap_or(&empty);
+        check_len("offset regressor bones", n, regressor.bones.len())?;
         let mut starts = Vec::with_capacity(weights.vertex_count() + 1);
         let mut slot = 0;
         for i in 0..weights.vertex_count() {
@@ -257,8 +279,8 @@ impl LocalEncoding {
         }
         starts.push(slot);
         let mut offset_terms = Vec::with_capacity(n);
-        for (c, terms) in offsets.bones.iter().enumerate() {
-            let Some(p) = embedding.parent(c) else {
+        for (c, terms) in regressor.bones.iter().enumerate() {
+            let Some(p) = embedding.parent(c).filter(|_| offsets.is_some()) else {
                 offset_terms.push(Vec::new());
                 continue;
             };
@@ -309,9 +331,15 @@ impl LocalEncoding {
         &self.weights
     }
 
-    /// The bone offset regressor.
-    pub fn offset_regressor(&self) -> &OffsetRegressor {
-        &self.offsets
+    /// The bone offset regressor (`None`: offsets carried as features).
+    pub fn offset_regressor(&self) -> Option<&OffsetRegressor> {
+        self.offsets.as_ref()
+    }
+
+    /// Number of bone-vertex features (`3 · Σ_i influences(i)`); carried
+    /// offsets, if any, follow them.
+    pub fn bone_vertex_dim(&self) -> usize {
+        3 * self.starts.last().copied().unwrap_or(0)
     }
 
     /// Feature index of bone vertex `(vertex, slot)`, `slot` the position of
@@ -327,6 +355,13 @@ impl LocalEncoding {
     /// the features (module docs).
     pub fn offsets_from_features(&self, features: &[f64]) -> Result<Vec<DVec3>, EncodingError> {
         check_len("features", self.dim(), features.len())?;
+        if self.offsets.is_none() {
+            let tail = &features[self.bone_vertex_dim()..];
+            return Ok(tail
+                .chunks_exact(3)
+                .map(|c| DVec3::new(c[0], c[1], c[2]))
+                .collect());
+        }
         Ok(self
             .offset_terms
             .iter()
@@ -366,7 +401,12 @@ impl Encoding for LocalEncoding {
     }
 
     fn dim(&self) -> usize {
-        3 * self.starts.last().copied().unwrap_or(0)
+        let carried = if self.offsets.is_none() {
+            3 * self.embedding.bone_count()
+        } else {
+            0
+        };
+        self.bone_vertex_dim() + carried
     }
 
     fn encode(&self, body_positions: &[Vec3]) -> Result<Encoded, EncodingError> {
@@ -382,6 +422,11 @@ impl Encoding for LocalEncoding {
             for inf in self.weights.vertex(i) {
                 let x = inf.weight * world_to_bone[inf.bone as usize].apply_point_f64(v);
                 features.extend_from_slice(&[x.x, x.y, x.z]);
+            }
+        }
+        if self.offsets.is_none() {
+            for o in self.embedding.offsets_of(&sk) {
+                features.extend_from_slice(&[o.x, o.y, o.z]);
             }
         }
         let pose = self.embedding.pose_of(&sk);
