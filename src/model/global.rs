@@ -156,7 +156,7 @@ impl Encoding for GlobalEncoding {
                 for (i, p) in body_positions.iter().enumerate() {
                     let (m, t) = self.blended(&a_inv, i);
                     let det = m.determinant();
-                    if !(det.abs() > MIN_BLEND_DET) {
+                    if det.is_nan() || det.abs() <= MIN_BLEND_DET {
                         return Err(EncodingError::DegenerateFrame {
                             bone: self.embedding.bone_names[self
                                 .weights

@@ -140,7 +140,7 @@ impl SkeletonEmbedding {
                 }
             }
             let norm: f64 = refs.iter().map(|r| r.1.abs()).sum();
-            if !(norm > 0.0) {
+            if norm.is_nan() || norm <= 0.0 {
                 return Err(EncodingError::Fit {
                     what: format!("roll reference of bone `{}`", bone.name),
                     reason: "the bone has no skin vertices off its axis".into(),
@@ -324,7 +324,7 @@ impl SkeletonEmbedding {
             let t = pick(&joints, self.regressor.tail_of(j), name)?;
             let axis = t - h;
             let len = axis.length();
-            if !(len > 1e-9) {
+            if len.is_nan() || len <= 1e-9 {
                 return Err(EncodingError::DegenerateFrame {
                     bone: name.clone(),
                     reason: format!("head and tail coincide (length {len:.3e} m)"),
@@ -339,7 +339,7 @@ impl SkeletonEmbedding {
             }
             let perp = d - d.dot(y) * y;
             let plen = perp.length();
-            if !(plen > 1e-12) {
+            if plen.is_nan() || plen <= 1e-12 {
                 return Err(EncodingError::DegenerateFrame {
                     bone: name.clone(),
                     reason: "the roll reference is parallel to the bone".into(),
@@ -427,13 +427,13 @@ impl SkeletonEmbedding {
             });
         }
         let mut frames: Vec<RigidTransform> = Vec::with_capacity(n);
-        for j in 0..n {
+        for (j, offset) in offsets.iter().enumerate() {
             let q = self.canonical_bone_to_parent[j] * pose.local_rotations[j].normalize();
             let local = DMat3::from_quat(q.normalize());
             let frame = match self.parent(j) {
                 Some(p) => {
                     let parent = frames[p];
-                    RigidTransform::new(parent.rotation * local, parent.apply_point_f64(offsets[j]))
+                    RigidTransform::new(parent.rotation * local, parent.apply_point_f64(*offset))
                 }
                 None => RigidTransform::new(local, pose.root_head),
             };
