@@ -26,8 +26,11 @@
 //! (H + λI)⁻¹1 / 1ᵀ(H + λI)⁻¹1`, `H = Σ_b D_bᵀ D_b`, `D_b` the 3 × K offsets
 //! `y_bk − o_b`. For a bone whose head is its parent's tail the offset is the
 //! parent's bone length `(0, L_p, 0)`; this is the paper's "bone lengths
-//! inferred from the locally encoded vertices". Nothing beyond the bone
-//! vertices is stored.
+//! inferred from the locally encoded vertices". With a regressor nothing
+//! beyond the bone vertices is stored; without one ([`LocalEncoding::new`]
+//! with `None`, what the tests use: the regressed offsets are still ~11 mm
+//! off, `docs/model.md`) the encoder's own offsets are carried as 3 × bones
+//! extra features.
 
 use super::encoding::{
     Encoded, EncodedPose, Encoding, EncodingError, PoseTarget, check_finite_features, check_len,
