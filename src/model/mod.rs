@@ -7,3 +7,8 @@
 //! to bone j's local frame, the inverse of `bone_to_world`).
 
 pub mod scape;
+pub mod encoding;
+pub mod global;
+pub mod instance;
+pub mod local;
+pub mod vertex;
