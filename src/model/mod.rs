@@ -6,9 +6,9 @@
 //! template's topology; bone frames follow `body::skeleton` (`M_j` maps world
 //! to bone j's local frame, the inverse of `bone_to_world`).
 
-pub mod scape;
 pub mod encoding;
 pub mod global;
 pub mod instance;
 pub mod local;
+pub mod scape;
 pub mod vertex;
