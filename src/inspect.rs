@@ -1,7 +1,8 @@
 //! What a file or folder holds: the library side of `scanbooth info`.
 //!
 //! [`inspect`] recognises a session folder (a directory with `session.json`),
-//! a PLY, an OBJ, a 16-bit depth PNG or a rig file (`.json`) and returns an
+//! a PLY, an OBJ, a 16-bit depth PNG, a rig file (`.json`) or a model file
+//! (recognised by its magic bytes, whatever its extension) and returns an
 //! [`Inspection`]: counts, bounds, cameras and every validation problem. A
 //! file that cannot be parsed at all is an error; a file that parses but is
 //! inconsistent (a rig that is not rigid, a session with a missing frame) is
@@ -11,6 +12,7 @@ use crate::calib::Rig;
 use crate::error::{Classify, ErrorClass};
 use crate::geom::Aabb;
 use crate::io::{depth_png, obj, ply, session};
+use crate::model::file::{self as model_file, ModelFile, ModelFileError};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -96,6 +98,34 @@ pub enum Inspection {
         /// Every validation problem (empty when valid).
         problems: Vec<String>,
     },
+    /// A statistical model file (docs/model-format.md), verified.
+    Model {
+        /// The file.
+        path: PathBuf,
+        /// Format version.
+        version: u32,
+        /// Encoding of the arrays.
+        encoding: String,
+        /// Writer name and version.
+        software: String,
+        /// File size (bytes).
+        bytes: usize,
+        /// The arrays with their dtypes and shapes.
+        arrays: Vec<ArraySummary>,
+        /// Top-level metadata keys, sorted.
+        metadata_keys: Vec<String>,
+    },
+}
+
+/// One array of a model file.
+#[derive(Debug, Clone, Serialize)]
+pub struct ArraySummary {
+    /// Array name.
+    pub name: String,
+    /// `f32`, `f64`, `u32`, `i32` or `u8`.
+    pub dtype: &'static str,
+    /// Dimensions, row-major.
+    pub shape: Vec<u64>,
 }
 
 /// One OBJ group.
@@ -163,6 +193,9 @@ pub enum InspectError {
     /// Session failure other than validation problems.
     #[error(transparent)]
     Session(#[from] session::SessionError),
+    /// Model file failure (corrupt, truncated, unsupported version).
+    #[error(transparent)]
+    Model(#[from] ModelFileError),
 }
 
 impl Classify for InspectError {
@@ -174,6 +207,7 @@ impl Classify for InspectError {
             InspectError::DepthPng(e) => e.class(),
             InspectError::Calib(e) => e.class(),
             InspectError::Session(e) => e.class(),
+            InspectError::Model(e) => e.class(),
         }
     }
 }
@@ -196,6 +230,9 @@ pub fn inspect(path: &Path) -> Result<Inspection, InspectError> {
     if !path.exists() {
         return Err(unrecognised("no such file or folder".into()));
     }
+    if starts_with_model_magic(path) {
+        return inspect_model(path);
+    }
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
@@ -214,7 +251,7 @@ pub fn inspect(path: &Path) -> Result<Inspection, InspectError> {
         }
         "json" => inspect_rig(path),
         _ => Err(unrecognised(format!(
-            "unknown kind `.{ext}`: expected a session folder, .ply, .obj, .png or a rig .json"
+            "unknown kind `.{ext}`: expected a session folder, .ply, .obj, .png, a rig .json or a model file"
         ))),
     }
 }
@@ -320,5 +357,40 @@ fn inspect_session(dir: &Path) -> Result<Inspection, InspectError> {
         frames: m.shots.iter().map(|s| s.frames.len()).sum(),
         unlisted_files: report.unlisted_files,
         problems: report.problems.clone(),
+    })
+}
+
+/// Whether the file's first bytes are the model file magic (read errors
+/// leave the decision to the extension-based readers).
+fn starts_with_model_magic(path: &Path) -> bool {
+    use std::io::Read;
+    let mut head = [0u8; model_file::MAGIC.len()];
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut head))
+        .is_ok_and(|()| ModelFile::has_magic(&head))
+}
+
+/// Inspects a model file: verifies it (checksum, version, array table) and
+/// summarises its header.
+pub fn inspect_model(path: &Path) -> Result<Inspection, InspectError> {
+    let file = ModelFile::read(path)?;
+    let mut metadata_keys: Vec<String> = file.metadata().keys().cloned().collect();
+    metadata_keys.sort();
+    Ok(Inspection::Model {
+        path: path.to_path_buf(),
+        version: file.version(),
+        encoding: file.encoding().to_string(),
+        software: file.header().software.clone(),
+        bytes: file.len_bytes(),
+        arrays: file
+            .arrays()
+            .iter()
+            .map(|a| ArraySummary {
+                name: a.name.clone(),
+                dtype: a.dtype.name(),
+                shape: a.shape.clone(),
+            })
+            .collect(),
+        metadata_keys,
     })
 }

@@ -185,5 +185,24 @@ fn print_text(report: &Inspection) {
             }
             print_problems(problems);
         }
+        Inspection::Model {
+            path,
+            version,
+            encoding,
+            software,
+            bytes,
+            arrays,
+            metadata_keys,
+        } => {
+            println!("{}: model file (format version {version})", path.display());
+            println!("encoding    {encoding}");
+            println!("written by  {software}");
+            println!("size        {bytes} bytes");
+            println!("arrays      {}", arrays.len());
+            for a in arrays {
+                println!("  - {} {} {:?}", a.name, a.dtype, a.shape);
+            }
+            println!("metadata    {}", metadata_keys.join(", "));
+        }
     }
 }

@@ -5,3 +5,6 @@
 //! Frames and units: meshes are in world metres (+Y up, facing +Z) with the
 //! template's topology; bone frames follow `body::skeleton` (`M_j` maps world
 //! to bone j's local frame, the inverse of `bone_to_world`).
+
+pub mod file;
+pub mod pca;
