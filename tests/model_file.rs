@@ -25,9 +25,14 @@ fn sample_writer() -> ModelFileWriter {
     let f64s: Vec<f64> = (0..7).map(|i| (i as f64).exp() * 1e-9).collect();
     w.add_array("positions", &[7, 4], &f32s).unwrap();
     w.add_array("mean", &[7], &f64s).unwrap();
-    w.add_array("template_faces", &[3, 3], &[0u32, 1, 2, 2, 3, 0, u32::MAX, 5, 6])
+    w.add_array(
+        "template_faces",
+        &[3, 3],
+        &[0u32, 1, 2, 2, 3, 0, u32::MAX, 5, 6],
+    )
+    .unwrap();
+    w.add_array("parents", &[5], &[-1i32, 0, 1, 1, i32::MIN])
         .unwrap();
-    w.add_array("parents", &[5], &[-1i32, 0, 1, 1, i32::MIN]).unwrap();
     w.add_array("flags", &[3], &[0u8, 255, 7]).unwrap();
     w.add_array("scale", &[], &[2.5f64]).unwrap();
     w.add_array("empty", &[0, 3], &[] as &[f32]).unwrap();
@@ -63,9 +68,7 @@ fn raw_file(version: u32, header: &str, header_len: Option<u32>, data_len: usize
 }
 
 fn header_with(array: &str) -> String {
-    format!(
-        r#"{{"encoding":"local","software":"test","metadata":{{}},"arrays":[{array}]}}"#
-    )
+    format!(r#"{{"encoding":"local","software":"test","metadata":{{}},"arrays":[{array}]}}"#)
 }
 
 fn parse_err(bytes: Vec<u8>) -> ModelFileError {
@@ -81,33 +84,62 @@ fn round_trip_is_bit_exact_with_equal_metadata() {
     let f = ModelFile::read(&path).unwrap();
     assert_eq!(f.version(), 1);
     assert_eq!(f.encoding(), "local");
-    assert_eq!(f.len_bytes(), std::fs::metadata(&path).unwrap().len() as usize);
+    assert_eq!(
+        f.len_bytes(),
+        std::fs::metadata(&path).unwrap().len() as usize
+    );
     let pos = f.array_f32("positions").unwrap();
     assert_eq!(pos.shape, vec![7, 4]);
     let want: Vec<u32> = (0..24)
         .map(|i| ((i as f32 * 0.37).sin() * 1e3).to_bits())
-        .chain([f32::NAN.to_bits(), (-0.0f32).to_bits(), f32::MIN_POSITIVE.to_bits(), f32::INFINITY.to_bits()])
+        .chain([
+            f32::NAN.to_bits(),
+            (-0.0f32).to_bits(),
+            f32::MIN_POSITIVE.to_bits(),
+            f32::INFINITY.to_bits(),
+        ])
         .collect();
-    assert_eq!(pos.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), want);
+    assert_eq!(
+        pos.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+        want
+    );
     let mean = f.array_f64("mean").unwrap();
-    let want: Vec<u64> = (0..7).map(|i| ((i as f64).exp() * 1e-9).to_bits()).collect();
-    assert_eq!(mean.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), want);
-    assert_eq!(f.array_u32("template_faces").unwrap().data, [0, 1, 2, 2, 3, 0, u32::MAX, 5, 6]);
-    assert_eq!(f.array_i32("parents").unwrap().data, [-1, 0, 1, 1, i32::MIN]);
+    let want: Vec<u64> = (0..7)
+        .map(|i| ((i as f64).exp() * 1e-9).to_bits())
+        .collect();
+    assert_eq!(
+        mean.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+        want
+    );
+    assert_eq!(
+        f.array_u32("template_faces").unwrap().data,
+        [0, 1, 2, 2, 3, 0, u32::MAX, 5, 6]
+    );
+    assert_eq!(
+        f.array_i32("parents").unwrap().data,
+        [-1, 0, 1, 1, i32::MIN]
+    );
     assert_eq!(f.array_u8("flags").unwrap().data, [0, 255, 7]);
     let scale = f.array_f64("scale").unwrap();
     assert_eq!((scale.shape, scale.data), (vec![], vec![2.5]));
     let empty = f.array_f32("empty").unwrap();
     assert_eq!((empty.shape, empty.data.len()), (vec![0, 3], 0));
     assert_eq!(f.metadata()["components"], json!(7));
-    assert_eq!(f.metadata()["skeleton"]["bones"], json!(["root", "spine", "neck"]));
+    assert_eq!(
+        f.metadata()["skeleton"]["bones"],
+        json!(["root", "spine", "neck"])
+    );
     assert_eq!(f.metadata()["weights"], json!([[0, 0, 1.0], [1, 1, 0.25]]));
     // Every array is 64-byte aligned; writing again gives the same bytes.
     assert!(f.arrays().iter().all(|a| a.offset % 64 == 0));
     assert_eq!(std::fs::read(&path).unwrap(), w.to_bytes().unwrap());
     // Asking with the wrong type or a missing name names the array.
     let err = f.array_f64("positions").unwrap_err();
-    assert!(err.to_string().contains("array `positions` field `dtype` is f32, expected f64"), "{err}");
+    assert!(
+        err.to_string()
+            .contains("array `positions` field `dtype` is f32, expected f64"),
+        "{err}"
+    );
     let err = f.array_f32("nope").unwrap_err();
     assert!(err.to_string().contains("no array `nope`"), "{err}");
 }
@@ -145,15 +177,24 @@ fn a_tiny_file_claiming_a_trillion_elements_is_refused() {
         r#"{"name":"x","dtype":"f64","shape":[4294967296,4294967296,2],"offset":192,"length":8}"#,
     );
     let msg = parse_err(raw_file(1, &header, None, 0)).to_string();
-    assert!(msg.contains("array `x` field `shape`") && msg.contains("overflows"), "{msg}");
+    assert!(
+        msg.contains("array `x` field `shape`") && msg.contains("overflows"),
+        "{msg}"
+    );
 }
 
 #[test]
 fn shape_times_dtype_must_equal_the_length() {
     let header = header_with(r#"{"name":"m","dtype":"f64","shape":[3],"offset":128,"length":12}"#);
     let msg = parse_err(raw_file(1, &header, None, 64)).to_string();
-    assert!(msg.contains("/models/body.sbm: array `m` field `shape`"), "{msg}");
-    assert!(msg.contains("24 bytes, but `arrays[0].length` is 12"), "{msg}");
+    assert!(
+        msg.contains("/models/body.sbm: array `m` field `shape`"),
+        "{msg}"
+    );
+    assert!(
+        msg.contains("24 bytes, but `arrays[0].length` is 12"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -161,14 +202,21 @@ fn an_array_outside_the_file_or_misaligned_is_refused() {
     let header = header_with(r#"{"name":"m","dtype":"u8","shape":[64],"offset":256,"length":64}"#);
     let err = parse_err(raw_file(1, &header, None, 40));
     assert!(matches!(err, ModelFileError::OutOfBounds { .. }), "{err:?}");
-    assert!(err.to_string().contains("/models/body.sbm: array `m`: bytes 256..320"), "{err}");
+    assert!(
+        err.to_string()
+            .contains("/models/body.sbm: array `m`: bytes 256..320"),
+        "{err}"
+    );
     // Inside the header region.
     let header = header_with(r#"{"name":"m","dtype":"u8","shape":[8],"offset":0,"length":8}"#);
     let err = parse_err(raw_file(1, &header, None, 40));
     assert!(matches!(err, ModelFileError::OutOfBounds { .. }), "{err:?}");
     let header = header_with(r#"{"name":"m","dtype":"u8","shape":[8],"offset":130,"length":8}"#);
     let msg = parse_err(raw_file(1, &header, None, 64)).to_string();
-    assert!(msg.contains("field `arrays[0].offset`: 130 is not a multiple of 64"), "{msg}");
+    assert!(
+        msg.contains("field `arrays[0].offset`: 130 is not a multiple of 64"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -179,12 +227,18 @@ fn a_flipped_byte_anywhere_is_a_checksum_error() {
         match err {
             ModelFileError::ChecksumMismatch { .. } => {}
             // A flip that enlarges the declared file length reads as truncation.
-            ModelFileError::Truncated { field: "file_length", .. } if (16..24).contains(&at) => {}
+            ModelFileError::Truncated {
+                field: "file_length",
+                ..
+            } if (16..24).contains(&at) => {}
             other => panic!("byte {at}: {other:?}"),
         }
     }
     let msg = parse_err(flip(&bytes, bytes.len() / 2)).to_string();
-    assert!(msg.starts_with("/models/body.sbm: checksum mismatch"), "{msg}");
+    assert!(
+        msg.starts_with("/models/body.sbm: checksum mismatch"),
+        "{msg}"
+    );
     // A flip in the magic: not a model file at all.
     let err = parse_err(flip(&bytes, 3));
     assert!(matches!(err, ModelFileError::WrongMagic { .. }), "{err:?}");
@@ -196,15 +250,24 @@ fn a_truncated_file_says_so() {
     let err = parse_err(bytes[..bytes.len() - 100].to_vec());
     let msg = err.to_string();
     assert!(matches!(err, ModelFileError::Truncated { .. }), "{err:?}");
-    assert!(msg.contains("/models/body.sbm: truncated") && msg.contains("(file_length)"), "{msg}");
+    assert!(
+        msg.contains("/models/body.sbm: truncated") && msg.contains("(file_length)"),
+        "{msg}"
+    );
     let msg = parse_err(bytes[..10].to_vec()).to_string();
-    assert!(msg.contains("truncated: 10 bytes, expected 28 (preamble and checksum)"), "{msg}");
+    assert!(
+        msg.contains("truncated: 10 bytes, expected 28 (preamble and checksum)"),
+        "{msg}"
+    );
 }
 
 #[test]
 fn wrong_magic_and_unsupported_version_are_named() {
     let msg = parse_err(b"ply\nformat binary_little_endian 1.0\nend_header\n".to_vec()).to_string();
-    assert!(msg.contains("/models/body.sbm: magic bytes") && msg.contains("not a scanbooth model file"), "{msg}");
+    assert!(
+        msg.contains("/models/body.sbm: magic bytes") && msg.contains("not a scanbooth model file"),
+        "{msg}"
+    );
     let msg = parse_err(raw_file(2, &header_with(""), None, 0)).to_string();
     assert_eq!(
         msg,
@@ -215,8 +278,15 @@ fn wrong_magic_and_unsupported_version_are_named() {
 #[test]
 fn a_huge_or_malformed_header_is_refused() {
     let err = parse_err(raw_file(1, &header_with(""), Some(1 << 30), 0));
-    assert!(matches!(err, ModelFileError::HeaderTooLarge { .. }), "{err:?}");
-    assert!(err.to_string().contains("header_length 1073741824 bytes exceeds"), "{err}");
+    assert!(
+        matches!(err, ModelFileError::HeaderTooLarge { .. }),
+        "{err:?}"
+    );
+    assert!(
+        err.to_string()
+            .contains("header_length 1073741824 bytes exceeds"),
+        "{err}"
+    );
     // Within the limit but past the end of the file.
     let msg = parse_err(raw_file(1, &header_with(""), Some(5000), 0)).to_string();
     assert!(msg.contains("header field `header_length`"), "{msg}");
@@ -234,7 +304,11 @@ fn a_huge_or_malformed_header_is_refused() {
 fn the_writer_refuses_inconsistent_arrays() {
     let mut w = ModelFileWriter::new("vertex");
     let err = w.add_array("a", &[2, 3], &[0f32; 5]).unwrap_err();
-    assert!(err.to_string().contains("array `a`: shape [2, 3] holds 6 elements, data has 5"), "{err}");
+    assert!(
+        err.to_string()
+            .contains("array `a`: shape [2, 3] holds 6 elements, data has 5"),
+        "{err}"
+    );
     w.add_array("a", &[1], &[0f32]).unwrap();
     let err = w.add_array("a", &[1], &[0f32]).unwrap_err();
     assert!(err.to_string().contains("added twice"), "{err}");
@@ -268,20 +342,54 @@ fn the_numpy_reader_reads_what_rust_writes() {
         .arg(&path)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let py: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let f = ModelFile::read(&path).unwrap();
     assert_eq!(py["encoding"], "local");
-    assert_eq!(py["metadata_keys"], json!(["components", "skeleton", "weights"]));
+    assert_eq!(
+        py["metadata_keys"],
+        json!(["components", "skeleton", "weights"])
+    );
     assert_eq!(py["arrays"].as_object().unwrap().len(), f.arrays().len());
     let close = |name: &str, want: f64| {
         let got = py["arrays"][name]["sum"].as_f64().unwrap();
-        assert!((got - want).abs() <= 1e-12 * want.abs().max(1.0), "{name}: python {got}, rust {want}");
+        assert!(
+            (got - want).abs() <= 1e-12 * want.abs().max(1.0),
+            "{name}: python {got}, rust {want}"
+        );
     };
-    close("big", f.array_f32("big").unwrap().data.iter().map(|&v| f64::from(v)).sum());
+    close(
+        "big",
+        f.array_f32("big")
+            .unwrap()
+            .data
+            .iter()
+            .map(|&v| f64::from(v))
+            .sum(),
+    );
     close("mean", f.array_f64("mean").unwrap().data.iter().sum());
-    close("template_faces", f.array_u32("template_faces").unwrap().data.iter().map(|&v| f64::from(v)).sum());
-    close("parents", f.array_i32("parents").unwrap().data.iter().map(|&v| f64::from(v)).sum());
+    close(
+        "template_faces",
+        f.array_u32("template_faces")
+            .unwrap()
+            .data
+            .iter()
+            .map(|&v| f64::from(v))
+            .sum(),
+    );
+    close(
+        "parents",
+        f.array_i32("parents")
+            .unwrap()
+            .data
+            .iter()
+            .map(|&v| f64::from(v))
+            .sum(),
+    );
     close("flags", 262.0);
     assert_eq!(py["arrays"]["big"]["shape"], json!([1000, 3]));
     assert_eq!(py["arrays"]["big"]["dtype"], "float32");
@@ -291,7 +399,11 @@ fn the_numpy_reader_reads_what_rust_writes() {
     // The Python reader refuses a corrupt file too.
     let bytes = std::fs::read(&path).unwrap();
     std::fs::write(&path, flip(&bytes, 200)).unwrap();
-    let out = Command::new("python3").arg(&script).arg(&path).output().unwrap();
+    let out = Command::new("python3")
+        .arg(&script)
+        .arg(&path)
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("corrupt"));
 }
@@ -311,7 +423,10 @@ fn info_summarises_a_model_file_whatever_its_extension() {
         } => {
             assert_eq!((version, encoding.as_str()), (1, "local"));
             assert_eq!(arrays.len(), 7);
-            assert_eq!((arrays[0].name.as_str(), arrays[0].dtype), ("positions", "f32"));
+            assert_eq!(
+                (arrays[0].name.as_str(), arrays[0].dtype),
+                ("positions", "f32")
+            );
             assert_eq!(arrays[0].shape, vec![7, 4]);
             assert_eq!(metadata_keys, ["components", "skeleton", "weights"]);
         }

@@ -9,7 +9,11 @@ use scanbooth::model::pca::{InMemorySource, LowRankSource, Pca, PcaError, PcaMet
 
 /// Sylvester Hadamard entry H[i][j] = (−1)^popcount(i & j) (n a power of two).
 fn hadamard(i: usize, j: usize) -> f64 {
-    if (i & j).count_ones() % 2 == 0 { 1.0 } else { -1.0 }
+    if (i & j).count_ones().is_multiple_of(2) {
+        1.0
+    } else {
+        -1.0
+    }
 }
 
 /// Exactly rank-`r` data in f32: mean + Σ c_kr h_r with h_r Hadamard rows
@@ -88,10 +92,17 @@ fn gram_recovers_an_exact_low_rank_subspace_and_its_variances() {
     let mean_c = data.coeffs.row_mean();
     let centred = DMatrix::from_fn(k, rank, |i, r| data.coeffs[(i, r)] - mean_c[r]);
     let cov = (centred.transpose() * &centred) * (data.dim as f64 / (k - 1) as f64);
-    let mut truth: Vec<f64> = SymmetricEigen::new(cov).eigenvalues.iter().copied().collect();
+    let mut truth: Vec<f64> = SymmetricEigen::new(cov)
+        .eigenvalues
+        .iter()
+        .copied()
+        .collect();
     truth.sort_by(|a, b| b.total_cmp(a));
     for (got, want) in pca.variances().iter().zip(&truth) {
-        assert!((got - want).abs() < 1e-10 * want, "variance {got} vs {want}");
+        assert!(
+            (got - want).abs() < 1e-10 * want,
+            "variance {got} vs {want}"
+        );
     }
     // Exactly rank 5: the components explain all the variance.
     let explained: f64 = pca.explained_variance_ratio().iter().sum();
@@ -112,7 +123,9 @@ fn projection_after_synthesis_is_the_identity_on_the_span() {
         }
         // The same in standard deviations.
         let beta = pca.to_std_units(&chi);
-        let back = pca.project_std(&pca.synthesize_std(&beta).unwrap()).unwrap();
+        let back = pca
+            .project_std(&pca.synthesize_std(&beta).unwrap())
+            .unwrap();
         for (a, b) in beta.iter().zip(&back) {
             assert!((a - b).abs() < 1e-9, "β {a} vs {b}");
         }
@@ -121,7 +134,11 @@ fn projection_after_synthesis_is_the_identity_on_the_span() {
     for row in &data.rows {
         let x: Vec<f64> = row.iter().map(|&v| f64::from(v)).collect();
         let rebuilt = pca.synthesize(&pca.project(&x).unwrap()).unwrap();
-        let err = x.iter().zip(&rebuilt).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        let err = x
+            .iter()
+            .zip(&rebuilt)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
         assert!(err < 1e-9, "rebuild error {err:e}");
     }
     // β = χ / σ.
@@ -137,7 +154,11 @@ fn gram_matches_a_brute_force_covariance_eigendecomposition() {
     let (k, d) = (20, 30);
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let rows: Vec<Vec<f32>> = (0..k)
-        .map(|_| (0..d).map(|j| rng.random_range(-1.0f32..1.0) * (1.0 + j as f32 * 0.2)).collect())
+        .map(|_| {
+            (0..d)
+                .map(|j| rng.random_range(-1.0f32..1.0) * (1.0 + j as f32 * 0.2))
+                .collect()
+        })
         .collect();
     let x = DMatrix::from_fn(k, d, |i, j| f64::from(rows[i][j]));
     let mu = x.row_mean();
@@ -153,17 +174,24 @@ fn gram_matches_a_brute_force_covariance_eigendecomposition() {
         assert!((m - mu[j]).abs() < 1e-14);
     }
     assert!((pca.total_variance() - cov.trace()).abs() < 1e-12 * cov.trace());
-    for i in 0..10 {
-        let want = oracle.eigenvalues[order[i]];
+    for (i, &o) in order.iter().enumerate().take(10) {
+        let want = oracle.eigenvalues[o];
         let got = pca.variances()[i];
-        assert!((got - want).abs() < 1e-10 * want, "variance {i}: {got} vs {want}");
+        assert!(
+            (got - want).abs() < 1e-10 * want,
+            "variance {i}: {got} vs {want}"
+        );
         let dot: f64 = pca
             .component(i)
             .iter()
-            .zip(oracle.eigenvectors.column(order[i]).iter())
+            .zip(oracle.eigenvectors.column(o).iter())
             .map(|(a, b)| a * b)
             .sum();
-        assert!((dot.abs() - 1.0).abs() < 1e-9, "component {i}: |dot| = {}", dot.abs());
+        assert!(
+            (dot.abs() - 1.0).abs() < 1e-9,
+            "component {i}: |dot| = {}",
+            dot.abs()
+        );
     }
 }
 
@@ -183,37 +211,53 @@ fn randomized_matches_gram_on_the_leading_components() {
         let (g, r) = (gram.variances()[i], rand.variances()[i]);
         let rel = (g - r).abs() / g;
         assert!(rel < 1e-6, "variance {i}: relative error {rel:e}");
-        let dot: f64 = gram.component(i).iter().zip(rand.component(i)).map(|(a, b)| a * b).sum();
+        let dot: f64 = gram
+            .component(i)
+            .iter()
+            .zip(rand.component(i))
+            .map(|(a, b)| a * b)
+            .sum();
         assert!(dot > 1.0 - 1e-6, "component {i}: dot {dot}");
     }
     // The sample variances follow the generating spectrum (sampling error of
     // 300 instances: a few tens of percent at most).
-    for i in 0..5 {
-        let ratio = gram.variances()[i] / std_devs[i].powi(2);
-        assert!((0.7..1.4).contains(&ratio), "variance {i} / truth = {ratio}");
+    for (i, s) in std_devs.iter().enumerate().take(5) {
+        let ratio = gram.variances()[i] / s.powi(2);
+        assert!(
+            (0.7..1.4).contains(&ratio),
+            "variance {i} / truth = {ratio}"
+        );
     }
 }
 
 #[test]
 fn randomized_without_power_iterations_is_less_accurate_but_close() {
     // Pins that the power iterations do something: with q = 0 the leading
-    // variance is still within 5 %, but further from Gram than with q = 2.
+    // variances are within 20 %, and q = 2 is at least 10× closer to Gram.
     let std_devs: Vec<f64> = (0..40).map(|i| 0.8f64.powi(i)).collect();
     let mut src = LowRankSource::new(200, 1000, &std_devs, 1e-3, 4).unwrap();
     let gram = Pca::fit(&mut src, 5).unwrap();
     let mut err = |q| {
         let p = Pca::fit_randomized(&mut src, 5, 5, q, 1).unwrap();
-        (0..5).map(|i| (p.variances()[i] - gram.variances()[i]).abs() / gram.variances()[i]).fold(0.0, f64::max)
+        (0..5)
+            .map(|i| (p.variances()[i] - gram.variances()[i]).abs() / gram.variances()[i])
+            .fold(0.0, f64::max)
     };
     let (e0, e2) = (err(0), err(2));
     assert!(e0 < 0.2, "q = 0: {e0:e}");
-    assert!(e2 < e0 / 10.0, "q = 2 ({e2:e}) should beat q = 0 ({e0:e}) tenfold");
+    assert!(
+        e2 < e0 / 10.0,
+        "q = 2 ({e2:e}) should beat q = 0 ({e0:e}) tenfold"
+    );
 }
 
 #[test]
 fn the_chooser_takes_gram_for_few_instances_and_randomized_for_many() {
     assert_eq!(PcaMethod::choose(1000, 120_000, 0), PcaMethod::Gram);
-    assert!(matches!(PcaMethod::choose(10_000, 120_000, 0), PcaMethod::Randomized(_)));
+    assert!(matches!(
+        PcaMethod::choose(10_000, 120_000, 0),
+        PcaMethod::Randomized(_)
+    ));
     let mut src = LowRankSource::new(50, 100, &[1.0, 0.5], 0.01, 2).unwrap();
     let (pca, method) = Pca::fit_auto(&mut src, 2, 0).unwrap();
     assert_eq!(method, PcaMethod::Gram);
@@ -234,7 +278,10 @@ fn fewer_than_two_instances_is_refused() {
 fn a_dimension_mismatch_names_the_instance() {
     let rows = vec![vec![0.0f32; 5], vec![1.0; 5], vec![2.0; 4]];
     let err = InMemorySource::from_rows(&rows).unwrap_err();
-    assert_eq!(err.to_string(), "instance 2: dimension 4, expected 5 (the first instance's)");
+    assert_eq!(
+        err.to_string(),
+        "instance 2: dimension 4, expected 5 (the first instance's)"
+    );
     let err = InMemorySource::new(5, vec![0.0; 12]).unwrap_err();
     assert!(err.to_string().contains("length 12"), "{err}");
 }
@@ -250,10 +297,20 @@ fn nan_input_names_the_instance_and_feature() {
         Pca::fit_randomized(&mut src, 2, 2, 1, 0).unwrap_err(),
     ] {
         assert!(
-            matches!(err, PcaError::NonFinite { instance: 3, feature: 1, .. }),
+            matches!(
+                err,
+                PcaError::NonFinite {
+                    instance: 3,
+                    feature: 1,
+                    ..
+                }
+            ),
             "{err:?}"
         );
-        assert_eq!(err.to_string(), "instance 3: feature 1 is NaN (expected a finite number)");
+        assert_eq!(
+            err.to_string(),
+            "instance 3: feature 1 is NaN (expected a finite number)"
+        );
     }
 }
 
@@ -262,7 +319,10 @@ fn wrong_lengths_for_synthesis_and_projection_are_errors() {
     let data = exact_low_rank(10, 64, 2, 1);
     let pca = Pca::fit(&mut InMemorySource::from_rows(&data.rows).unwrap(), 2).unwrap();
     let err = pca.project(&[0.0; 63]).unwrap_err();
-    assert_eq!(err.to_string(), "projected instance: length 63, expected 64");
+    assert_eq!(
+        err.to_string(),
+        "projected instance: length 63, expected 64"
+    );
     let err = pca.synthesize(&[0.0; 3]).unwrap_err();
     assert!(err.to_string().contains("length 3, expected 2"), "{err}");
     // Shorter coefficient vectors leave the remaining components at 0.

@@ -80,7 +80,9 @@ pub enum ModelFileError {
         found: String,
     },
     /// A format version this code does not read.
-    #[error("{file}: format version {found} is not supported (this build reads versions {supported:?})")]
+    #[error(
+        "{file}: format version {found} is not supported (this build reads versions {supported:?})"
+    )]
     UnsupportedVersion {
         /// The file.
         file: PathBuf,
@@ -90,7 +92,9 @@ pub enum ModelFileError {
         supported: &'static [u32],
     },
     /// The stored CRC-32 does not match the contents (corrupt file).
-    #[error("{file}: checksum mismatch: stored CRC-32 {stored:#010x}, contents give {computed:#010x} (the file is corrupt)")]
+    #[error(
+        "{file}: checksum mismatch: stored CRC-32 {stored:#010x}, contents give {computed:#010x} (the file is corrupt)"
+    )]
     ChecksumMismatch {
         /// The file.
         file: PathBuf,
@@ -120,7 +124,9 @@ pub enum ModelFileError {
         reason: String,
     },
     /// An array's bytes lie outside the data region of the file.
-    #[error("{file}: array `{name}`: bytes {offset}..{end} lie outside the data region {start}..{limit}")]
+    #[error(
+        "{file}: array `{name}`: bytes {offset}..{end} lie outside the data region {start}..{limit}"
+    )]
     OutOfBounds {
         /// The file.
         file: PathBuf,
@@ -391,8 +397,8 @@ impl ModelFileWriter {
                 metadata: self.metadata.clone(),
                 arrays: entries.clone(),
             };
-            let json = serde_json::to_vec(&header)
-                .map_err(|e| writer(format!("header JSON: {e}")))?;
+            let json =
+                serde_json::to_vec(&header).map_err(|e| writer(format!("header JSON: {e}")))?;
             let needed = align(PREAMBLE_LEN + json.len());
             if needed <= data_start {
                 break (json, entries);
@@ -540,19 +546,16 @@ impl ModelFile {
             return Err(ModelFileError::Header {
                 file,
                 field: "header_length".into(),
-                reason: format!(
-                    "{header_len} bytes run past the data region (file of {n} bytes)"
-                ),
+                reason: format!("{header_len} bytes run past the data region (file of {n} bytes)"),
             });
         }
         let mut de = serde_json::Deserializer::from_slice(&bytes[PREAMBLE_LEN..header_end]);
-        let header: Header = serde_path_to_error::deserialize(&mut de).map_err(|e| {
-            ModelFileError::Header {
+        let header: Header =
+            serde_path_to_error::deserialize(&mut de).map_err(|e| ModelFileError::Header {
                 file: file.clone(),
                 field: e.path().to_string(),
                 reason: e.inner().to_string(),
-            }
-        })?;
+            })?;
         let mut index = BTreeMap::new();
         for (i, a) in header.arrays.iter().enumerate() {
             check_entry(&file, i, a, header_end as u64, data_limit as u64)?;
@@ -679,10 +682,19 @@ fn check_entry(
         .shape
         .iter()
         .try_fold(1u64, |acc, &d| acc.checked_mul(d))
-        .ok_or_else(|| bad_shape(format!("{:?}: the product of the dimensions overflows", a.shape)))?;
-    let bytes = count
-        .checked_mul(a.dtype.size() as u64)
-        .ok_or_else(|| bad_shape(format!("{:?} × {} bytes overflows", a.shape, a.dtype.size())))?;
+        .ok_or_else(|| {
+            bad_shape(format!(
+                "{:?}: the product of the dimensions overflows",
+                a.shape
+            ))
+        })?;
+    let bytes = count.checked_mul(a.dtype.size() as u64).ok_or_else(|| {
+        bad_shape(format!(
+            "{:?} × {} bytes overflows",
+            a.shape,
+            a.dtype.size()
+        ))
+    })?;
     if bytes > data_limit {
         return Err(bad_shape(format!(
             "{:?} declares {count} {} elements ({bytes} bytes) but the file holds only {data_limit} bytes of data",

@@ -293,9 +293,7 @@ impl LowRankSource {
             });
         }
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let mean: Vec<f32> = (0..dim)
-            .map(|_| StandardNormal.sample(&mut rng))
-            .collect();
+        let mean: Vec<f32> = (0..dim).map(|_| StandardNormal.sample(&mut rng)).collect();
         let gauss = Mat::<f64>::from_fn(dim, rank, |_, _| StandardNormal.sample(&mut rng));
         let q = gauss.as_ref().qr().compute_thin_Q();
         let mut basis = Vec::with_capacity(dim * rank);
@@ -475,11 +473,14 @@ fn for_each_chunk<S: InstanceSource + ?Sized>(
         read_checked(source, start, n, &mut buf32[..n * d])?;
         let b64 = &mut buf64[..n * d];
         match mean {
-            Some(mu) => b64.par_chunks_mut(d).zip(buf32.par_chunks(d)).for_each(|(o, i)| {
-                for ((o, &x), &m) in o.iter_mut().zip(i).zip(mu) {
-                    *o = f64::from(x) - m;
-                }
-            }),
+            Some(mu) => b64
+                .par_chunks_mut(d)
+                .zip(buf32.par_chunks(d))
+                .for_each(|(o, i)| {
+                    for ((o, &x), &m) in o.iter_mut().zip(i).zip(mu) {
+                        *o = f64::from(x) - m;
+                    }
+                }),
             None => b64
                 .par_iter_mut()
                 .zip(buf32.par_iter())
@@ -536,10 +537,10 @@ fn orthonormal_columns(a: MatRef<'_, f64>) -> Mat<f64> {
 /// Flips each column (D rows) so its largest-magnitude entry is positive.
 fn normalise_signs(components: &mut [f64], d: usize) {
     for col in components.chunks_exact_mut(d) {
-        let pivot = col
-            .iter()
-            .copied()
-            .fold(0.0f64, |best, v| if v.abs() > best.abs() { v } else { best });
+        let pivot = col.iter().copied().fold(
+            0.0f64,
+            |best, v| if v.abs() > best.abs() { v } else { best },
+        );
         if pivot < 0.0 {
             col.iter_mut().for_each(|v| *v = -*v);
         }
@@ -592,8 +593,7 @@ impl Pca {
                 .par_chunks_mut(b)
                 .zip(data.par_chunks(d))
                 .for_each(|(o, row)| {
-                    for ((o, &x), &m) in o.iter_mut().zip(&row[j0..j0 + b]).zip(&mean[j0..j0 + b])
-                    {
+                    for ((o, &x), &m) in o.iter_mut().zip(&row[j0..j0 + b]).zip(&mean[j0..j0 + b]) {
                         *o = f64::from(x) - m;
                     }
                 });
@@ -616,13 +616,13 @@ impl Pca {
             );
         }
         let total_variance = (0..k).map(|i| gram[(i, i)]).sum::<f64>() / (k - 1) as f64;
-        let eig = gram
-            .as_ref()
-            .self_adjoint_eigen(Side::Lower)
-            .map_err(|e| PcaError::Numerical {
-                step: "Gram eigendecomposition",
-                reason: format!("{e:?}"),
-            })?;
+        let eig =
+            gram.as_ref()
+                .self_adjoint_eigen(Side::Lower)
+                .map_err(|e| PcaError::Numerical {
+                    step: "Gram eigendecomposition",
+                    reason: format!("{e:?}"),
+                })?;
         let s = eig.S().column_vector();
         let u = eig.U();
         // Ascending order: the largest eigenvalues are last.
@@ -836,13 +836,20 @@ impl Pca {
                 ),
             );
         }
-        for (field, v) in [("mean", &mean), ("components", &components), ("variances", &variances)] {
+        for (field, v) in [
+            ("mean", &mean),
+            ("components", &components),
+            ("variances", &variances),
+        ] {
             if let Some(i) = v.iter().position(|x| !x.is_finite()) {
                 return bad(field, format!("value {i} is {} (expected finite)", v[i]));
             }
         }
         if variances.iter().any(|&v| v < 0.0) || variances.windows(2).any(|w| w[1] > w[0]) {
-            return bad("variances", "must be non-negative and non-increasing".into());
+            return bad(
+                "variances",
+                "must be non-negative and non-increasing".into(),
+            );
         }
         if !(total_variance.is_finite() && total_variance >= 0.0) {
             return bad("total_variance", format!("{total_variance} (expected ≥ 0)"));
