@@ -7,8 +7,10 @@
 //! to bone j's local frame, the inverse of `bone_to_world`).
 
 pub mod encoding;
+pub mod file;
 pub mod global;
 pub mod instance;
 pub mod local;
+pub mod pca;
 pub mod scape;
 pub mod vertex;
