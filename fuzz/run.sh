@@ -18,7 +18,7 @@ seconds="${1:?usage: fuzz/run.sh SECONDS [TARGET...]}"
 shift
 targets=("$@")
 if [ ${#targets[@]} -eq 0 ]; then
-    targets=(ply obj depth_png rig manifest target)
+    targets=(ply obj depth_png rig manifest target model_file landmarks)
 fi
 export RUSTC_BOOTSTRAP=1
 printf '%-10s %12s %8s %8s\n' target execs corpus crashes

@@ -98,3 +98,49 @@ fn target_seed_parses() {
         assert_eq!(t.indices(), &[0, 5], "{}", p.display());
     }
 }
+
+/// The model-file seed: a 2-component PCA over 4 dimensions. Regenerate with
+/// `cargo test --test fuzz_seeds write_model_file_seed -- --ignored`.
+fn seed_pca() -> scanbooth::model::pca::Pca {
+    // Orthonormal columns e0 = (1,0,0,0), e1 = (0,0.6,0.8,0), stored [M, D].
+    let components = vec![1.0, 0.0, 0.0, 0.0, 0.0, 0.6, 0.8, 0.0];
+    scanbooth::model::pca::Pca::from_parts(
+        vec![0.5, 1.0, -0.25, 2.0],
+        components,
+        vec![4.0, 1.0],
+        5.5,
+        10,
+    )
+    .unwrap()
+}
+
+#[test]
+#[ignore]
+fn write_model_file_seed() {
+    let mut w = scanbooth::model::file::ModelFileWriter::new("local");
+    seed_pca().write_to(&mut w).unwrap();
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/seeds/model_file/pca2x4.sbmodel");
+    w.write(&path).unwrap();
+}
+
+#[test]
+fn model_file_seed_holds_its_pca() {
+    for (p, bytes) in seeds("model_file") {
+        let file = scanbooth::model::file::ModelFile::parse(bytes, &p).unwrap();
+        assert_eq!(file.encoding(), "local");
+        let pca = scanbooth::model::pca::Pca::read_from(&file).unwrap();
+        assert_eq!(pca, seed_pca(), "{}", p.display());
+    }
+}
+
+#[test]
+fn landmark_seed_parses() {
+    for (p, bytes) in seeds("landmarks") {
+        let text = String::from_utf8(bytes).unwrap();
+        let lm =
+            scanbooth::register::larap::batch::parse_landmarks(&text, &name(&p), 13_380).unwrap();
+        assert_eq!(lm.len(), 2);
+        assert_eq!(lm[1].0, 4121);
+        assert_eq!(lm[1].1, glam::Vec3::new(0.02, 1.05, 0.15));
+    }
+}
