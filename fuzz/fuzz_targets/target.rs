@@ -1,4 +1,4 @@
-//! MakeHuman morph target (`.target`, after gunzip) parser.
+//! MakeHuman morph-target text (`.target` after gunzip) parser; the seed is a handmade two-line file.
 #![no_main]
 use libfuzzer_sys::fuzz_target;
 
