@@ -87,16 +87,22 @@ fn six_cameras_at_30_fps_for_5_s_persist_every_frame() {
     let session = Session::open(&dir).unwrap();
     assert!(session.verified());
     assert_eq!(session.manifest().status, SessionStatus::Complete);
-    // 5 s at 30 fps: 150 frame slots, give or take the one at the deadline.
+    // 5 s of capture time (frame timestamps) at 30 fps: 150 frame slots,
+    // plus the one at the boundary when its jitter puts it inside. Counted
+    // by timestamps, so a loaded machine that delivers late loses none.
     let shots = session.shot_count();
-    assert!((148..=151).contains(&shots), "{shots} shots");
+    assert!((150..=151).contains(&shots), "{shots} shots");
     assert!(session.manifest().shots.iter().all(|s| s.complete));
     for cam in report["cameras"].as_array().unwrap() {
         assert_eq!(cam["dropped"], 0, "{cam}");
         assert_eq!(cam["lost"], 0, "{cam}");
         assert_eq!(cam["discarded"], 0, "{cam}");
-        // Every frame delivered before the deadline is persisted.
-        assert_eq!(cam["received"], cam["persisted"], "{cam}");
+        // Every frame received is persisted, or came after the capture time.
+        let received = cam["received"].as_u64().unwrap();
+        let persisted = cam["persisted"].as_u64().unwrap();
+        let after = cam["after_limit"].as_u64().unwrap();
+        assert_eq!(received, persisted + after, "{cam}");
+        assert_eq!(persisted, shots as u64, "{cam}");
     }
     for (camera, stamps) in replay_all(&dir) {
         assert_eq!(stamps.len(), shots, "camera {camera}");

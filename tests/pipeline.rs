@@ -731,11 +731,15 @@ fn duration_limit_completes_and_loses_nothing() {
         .unwrap()
     });
     assert_eq!(report.status, SessionStatus::Complete, "{report}");
-    assert!(report.shots_persisted > 0, "{report}");
+    // 300 ms of capture time by the frames' timestamps (33.3 ms apart,
+    // delivered every 10 ms): the shots stamped 0, 33.3, …, 300 ms − ε,
+    // i.e. exactly 10, however fast or slow the machine.
+    assert_eq!(report.shots_persisted, 10, "{report}");
     for c in &report.cameras {
         assert_eq!(c.end, scanbooth::pipeline::CameraEnd::Stopped);
         assert_eq!((c.lost, c.dropped), (0, 0), "{c:?}");
-        assert_eq!(c.received, c.persisted, "{c:?}");
+        assert_eq!(c.persisted, 10, "{c:?}");
+        assert_eq!(c.received, c.persisted + c.after_limit, "{c:?}");
     }
     let session = Session::open(&tmp.path().join("s11")).unwrap();
     assert_eq!(session.shot_count(), report.shots_persisted);

@@ -54,7 +54,8 @@ enum Command {
         /// Frames per second of every camera (simulated rig).
         #[arg(long, default_value_t = 30.0)]
         fps: f64,
-        /// Stop after this many seconds (default: 5 s unless --shots is given).
+        /// Stop after this many seconds of capture time, by frame timestamps
+        /// (default: 5 s unless --shots is given).
         #[arg(long)]
         seconds: Option<f64>,
         /// Stop after this many persisted shots.

@@ -25,8 +25,9 @@
 //! - **Camera errors**: a stream's `Err` records a `disconnected` event, the
 //!   assembler is told `camera_gone`, the others go on. When every stream has
 //!   ended the capture ends (all of them disconnected: `failed`).
-//! - **Stop**: [`StopHandle`] (Ctrl-C) → `interrupted`; `duration` or
-//!   `max_shots` → `complete`; an error or panic in any stage → `failed`
+//! - **Stop**: [`StopHandle`] (Ctrl-C) → `interrupted`; `duration` (capture
+//!   time by frame timestamps, with a wall-clock backstop) or `max_shots` →
+//!   `complete`; an error or panic in any stage → `failed`
 //!   with the reason. The session is always finished with that status.
 //!
 //! Runtime failures do not make [`run_capture`] return `Err`: the capture
@@ -118,7 +119,14 @@ pub struct PipelineOptions {
     /// Stop (status `complete`) once this many shots are persisted; frames
     /// captured after that are counted as `after_limit`.
     pub max_shots: Option<usize>,
-    /// Stop (status `complete`) after this much wall-clock time.
+    /// Stop (status `complete`) after this much capture time: the shots
+    /// whose reference timestamps lie within `duration` of the first
+    /// shot's are persisted, the first one after that ends the run (its
+    /// frames and later ones count as `after_limit`, like `max_shots`). A
+    /// wall-clock backstop ends the run at
+    /// [`wall_backstop`]`(duration)` after the start if the cameras have not
+    /// ended by then (a stalled source, a clock that does not advance), so a
+    /// loaded machine that delivers late still records every frame slot.
     pub duration: Option<Duration>,
     /// Stop on request (status `interrupted`).
     pub stop: StopHandle,
@@ -206,4 +214,12 @@ impl Classify for PipelineError {
             | PipelineError::BadOption { .. } => ErrorClass::BadInput,
         }
     }
+}
+
+/// The wall-clock backstop of a capture of `duration` (by frame timestamps,
+/// [`PipelineOptions::duration`]): twice the duration plus 2 s.
+pub fn wall_backstop(duration: Duration) -> Duration {
+    duration
+        .saturating_mul(2)
+        .saturating_add(Duration::from_secs(2))
 }

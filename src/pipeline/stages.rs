@@ -27,6 +27,9 @@ use crate::io::session::{CameraEvent, CameraEventKind, SessionWriter, ShotFrame}
 #[derive(Debug)]
 pub(crate) struct Control {
     stop: StopHandle,
+    /// Capture time per camera (ns of frame timestamps).
+    capture_ns: Option<u64>,
+    /// Wall-clock backstop.
     deadline: Option<Instant>,
     failed: AtomicBool,
     failure: Mutex<Option<String>>,
@@ -37,7 +40,8 @@ impl Control {
     pub(crate) fn new(stop: StopHandle, start: Instant, duration: Option<Duration>) -> Control {
         Control {
             stop,
-            deadline: duration.map(|d| start + d),
+            capture_ns: duration.map(|d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX)),
+            deadline: duration.map(|d| start + super::wall_backstop(d)),
             failed: AtomicBool::new(false),
             failure: Mutex::new(None),
             limit: AtomicBool::new(false),
@@ -71,6 +75,13 @@ impl Control {
 
     pub(crate) fn limit_reached(&self) -> bool {
         self.limit.load(Ordering::SeqCst)
+    }
+
+    /// Whether a shot stamped `timestamp_ns` lies after the capture time of
+    /// a run whose first shot was stamped `first_ns`.
+    pub(crate) fn capture_time_over(&self, first_ns: u64, timestamp_ns: u64) -> bool {
+        self.capture_ns
+            .is_some_and(|d| timestamp_ns.saturating_sub(first_ns) >= d)
     }
 
     /// Whether camera threads should stop polling.
@@ -480,6 +491,7 @@ pub(crate) fn persist_stage(
     // A message taken from the queue while filling a batch that must wait
     // for the batch's commit (an event keeps its place in the order).
     let mut held: Option<PersistMsg> = None;
+    let mut first_shot_ns: Option<u64> = None;
     loop {
         let msg = match held.take() {
             Some(m) => m,
@@ -521,9 +533,21 @@ pub(crate) fn persist_stage(
                 }
                 batch.retain(|s| !s.frames.is_empty());
                 let acknowledged = writer.manifest().shots.len();
-                let room = options
+                let mut room = options
                     .max_shots
                     .map_or(usize::MAX, |n| n.saturating_sub(acknowledged));
+                // Capture time: the shots stamped within `duration` of the
+                // first shot; the first one after it ends the run.
+                if let Some(first) = batch.first() {
+                    let origin = *first_shot_ns.get_or_insert(first.reference_ns);
+                    if let Some(k) = batch
+                        .iter()
+                        .position(|s| ctl.capture_time_over(origin, s.reference_ns))
+                    {
+                        room = room.min(k);
+                        ctl.reach_limit();
+                    }
+                }
                 for shot in batch.iter().skip(room) {
                     for f in &shot.frames {
                         *out.after_limit.entry(f.camera).or_default() += 1;
@@ -786,7 +810,18 @@ mod tests {
         assert_eq!(ctl.failure().as_deref(), Some("persist: disk full"));
         let msg = guarded(&ctl, "sink", || panic!("nope"));
         assert_eq!(msg.as_deref(), Some("nope"));
-        let ctl = Control::new(StopHandle::new(), Instant::now(), Some(Duration::ZERO));
+        // A capture of 1 s: a camera ends at the frame stamped 1 s after its
+        // first; the wall-clock backstop (4 s) is not reached.
+        let ctl = Control::new(
+            StopHandle::new(),
+            Instant::now(),
+            Some(Duration::from_secs(1)),
+        );
+        assert!(!ctl.capture_time_over(5_000_000_000, 5_999_999_999));
+        assert!(ctl.capture_time_over(5_000_000_000, 6_000_000_000));
+        assert!(!ctl.should_stop());
+        let past = Instant::now() - Duration::from_secs(5);
+        let ctl = Control::new(StopHandle::new(), past, Some(Duration::from_secs(1)));
         assert!(ctl.should_stop());
         assert!(ctl.limit_reached());
         assert_eq!(ctl.failure(), None);
