@@ -12,6 +12,7 @@ mod capture;
 mod info;
 mod merge;
 mod register;
+mod session;
 mod synth;
 
 /// scanbooth: capture, merge and body-model fitting for an RGB-D scanning booth.
@@ -95,6 +96,11 @@ enum Command {
         /// Print the report as JSON on stdout instead of the summary.
         #[arg(long)]
         json: bool,
+    },
+    /// A customer's data on request: purge a session, or anonymise a copy for sharing.
+    Session {
+        #[command(subcommand)]
+        command: session::SessionCommand,
     },
     /// Register the MakeHuman template to a scan (articulated or rigid
     /// start, then LARAP non-rigid ICP) and write it with the template's
@@ -309,6 +315,7 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
                 json,
             })
         }
+        Command::Session { command } => session::run(command),
         Command::Synth { command } => match command {
             SynthCommand::Population {
                 count,

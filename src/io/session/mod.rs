@@ -37,6 +37,7 @@
 //! ```
 
 mod manifest;
+pub mod privacy;
 mod reader;
 mod time;
 mod validate;

@@ -112,6 +112,19 @@ impl SessionWriter {
         Ok(writer)
     }
 
+    /// Replaces the manifest's `created` time (RFC 3339 UTC) and rewrites
+    /// the manifest (an anonymised copy keeps only the day).
+    pub(crate) fn set_created(&mut self, created: String) -> Result<(), SessionError> {
+        if self.poisoned {
+            return Err(SessionError::Poisoned {
+                dir: self.dir.clone(),
+            });
+        }
+        let mut next = self.manifest.clone();
+        next.created = created;
+        self.commit(next)
+    }
+
     /// The session folder.
     pub fn dir(&self) -> &Path {
         &self.dir
