@@ -2,208 +2,20 @@
 //! lost, camera errors, slow and failing storage, stop, failing merge.
 
 use std::io;
-use std::sync::mpsc;
-use std::thread;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use scanbooth::acquire::{AcquireError, CameraStream, Frame, FrameSource, Poll};
 use scanbooth::calib::Rig;
-use scanbooth::calib::booth::booth6;
 use scanbooth::depth::ProcessedView;
 use scanbooth::io::atomic::FaultyStorage;
-use scanbooth::io::depth_png::DepthImage;
 use scanbooth::io::session::{CameraEventKind, Session, SessionStatus, SessionWriter};
 use scanbooth::pipeline::{
-    AssemblyOptions, Backpressure, Capacities, CollectSink, ConcatMerge, MergeStage, MergedShot,
-    NullSink, PipelineOptions, PipelineReport, ShotSink, StageError, StopHandle, run_capture,
+    Backpressure, Capacities, CollectSink, ConcatMerge, MergeStage, MergedShot, NullSink,
+    PipelineOptions, PipelineReport, ShotSink, StageError, StopHandle, run_capture,
     run_capture_into, shot_assembler,
 };
 
-const W: u32 = 32;
-const H: u32 = 24;
-/// 30 fps.
-const PERIOD_NS: u64 = 33_333_333;
-
-fn rig() -> Rig {
-    booth6(W, H)
-}
-
-fn splitmix(mut x: u64) -> u64 {
-    x = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    x ^ (x >> 31)
-}
-
-/// The frame camera `camera` delivers as its `sequence`th: depths 0.6-3.6 m
-/// in mm, a few zeros, different for every camera and frame.
-fn depth_of(camera: u16, sequence: u64) -> DepthImage {
-    let data = (0..u64::from(W * H))
-        .map(|i| {
-            let h = splitmix((u64::from(camera) << 48) ^ (sequence << 20) ^ i);
-            if h.is_multiple_of(17) {
-                0
-            } else {
-                600 + (h % 3000) as u16
-            }
-        })
-        .collect();
-    DepthImage::from_data(W, H, data).unwrap()
-}
-
-/// Capture time of a frame: 30 fps, cameras 0.1 ms apart.
-fn timestamp_of(camera: u16, sequence: u64) -> u64 {
-    1_000_000 + sequence * PERIOD_NS + u64::from(camera) * 100_000
-}
-
-/// A scripted camera: `frames` frames (None: endless), optionally paced
-/// at one frame per `pace` of wall-clock time, failing at frame `fail_at`.
-struct MockCamera {
-    camera: u16,
-    next: u64,
-    frames: Option<u64>,
-    fail_at: Option<u64>,
-    panic_at: Option<u64>,
-    pace: Option<Duration>,
-    started: Option<Instant>,
-}
-
-impl MockCamera {
-    fn new(camera: u16, frames: Option<u64>, pace: Option<Duration>) -> MockCamera {
-        MockCamera {
-            camera,
-            next: 0,
-            frames,
-            fail_at: None,
-            panic_at: None,
-            pace,
-            started: None,
-        }
-    }
-}
-
-impl CameraStream for MockCamera {
-    fn camera(&self) -> u16 {
-        self.camera
-    }
-
-    fn poll(&mut self, wait: Duration) -> Result<Poll, AcquireError> {
-        if self.fail_at == Some(self.next) {
-            return Err(AcquireError::Disconnected {
-                camera: self.camera,
-                reason: "USB cable pulled".to_string(),
-            });
-        }
-        if self.panic_at == Some(self.next) {
-            panic!("driver bug in camera {}", self.camera);
-        }
-        if self.frames.is_some_and(|n| self.next >= n) {
-            return Ok(Poll::End);
-        }
-        if let Some(pace) = self.pace {
-            let started = *self.started.get_or_insert_with(Instant::now);
-            let due = started + pace * self.next as u32;
-            let now = Instant::now();
-            if due > now {
-                let sleep = (due - now).min(wait);
-                thread::sleep(sleep);
-                if Instant::now() < due {
-                    return Ok(Poll::Pending);
-                }
-            }
-        }
-        let sequence = self.next;
-        self.next += 1;
-        Ok(Poll::Frame(Frame {
-            camera: self.camera,
-            sequence,
-            timestamp_ns: timestamp_of(self.camera, sequence),
-            depth: depth_of(self.camera, sequence),
-            color: None,
-        }))
-    }
-}
-
-struct MockSource {
-    cameras: Vec<MockCamera>,
-}
-
-impl MockSource {
-    fn six(frames: Option<u64>, pace: Option<Duration>) -> MockSource {
-        MockSource {
-            cameras: (0..6).map(|c| MockCamera::new(c, frames, pace)).collect(),
-        }
-    }
-}
-
-impl FrameSource for MockSource {
-    fn describe(&self) -> String {
-        format!("mock {} cameras", self.cameras.len())
-    }
-
-    fn into_streams(self: Box<Self>) -> Result<Vec<Box<dyn CameraStream>>, AcquireError> {
-        Ok(self
-            .cameras
-            .into_iter()
-            .map(|c| Box::new(c) as Box<dyn CameraStream>)
-            .collect())
-    }
-}
-
-/// Options for tests: the assembler waits long for a camera (a busy test
-/// machine must not turn into incomplete shots).
-fn options() -> PipelineOptions {
-    PipelineOptions {
-        assembly: AssemblyOptions {
-            timeout: Duration::from_secs(10),
-            ..AssemblyOptions::default()
-        },
-        ..PipelineOptions::default()
-    }
-}
-
-/// Every frame of every shot of the session equals what the mock camera
-/// delivered as that frame (bit-exact), and timestamps match.
-fn assert_frames_bit_exact(session: &Session) {
-    for shot in &session.manifest().shots {
-        for entry in &shot.frames {
-            let sequence = (entry.timestamp_ns - timestamp_of(entry.camera, 0)) / PERIOD_NS;
-            assert_eq!(entry.timestamp_ns, timestamp_of(entry.camera, sequence));
-            let frame = session.frame(shot.index, entry.camera).unwrap();
-            assert_eq!(
-                frame,
-                depth_of(entry.camera, sequence),
-                "shot {} camera {}",
-                shot.index,
-                entry.camera
-            );
-        }
-    }
-}
-
-/// Every received frame is counted once.
-fn assert_accounted(report: &PipelineReport) {
-    for c in &report.cameras {
-        assert_eq!(
-            c.received,
-            c.rejected + c.dropped + c.persisted + c.after_limit + c.lost,
-            "{c:?}"
-        );
-    }
-}
-
-/// Runs `f` in a thread and fails the test if it takes longer than
-/// `limit` (a hang), instead of asserting on timing.
-fn within<T: Send + 'static>(limit: Duration, f: impl FnOnce() -> T + Send + 'static) -> T {
-    let (tx, rx) = mpsc::channel();
-    thread::spawn(move || {
-        let _ = tx.send(f());
-    });
-    match rx.recv_timeout(limit) {
-        Ok(v) => v,
-        Err(e) => panic!("the pipeline did not finish within {limit:?} ({e:?}): it hangs"),
-    }
-}
+mod common;
+use common::mock::*;
 
 #[test]
 fn six_cameras_five_seconds_every_frame_persisted_bit_exact() {
@@ -715,7 +527,7 @@ fn duration_limit_completes_and_loses_nothing() {
     let opts = PipelineOptions {
         process: false,
         backpressure: Backpressure::Block,
-        duration: Some(Duration::from_millis(300)),
+        duration: Some(Duration::from_millis(310)),
         ..options()
     };
     let rig = rig();
@@ -731,9 +543,10 @@ fn duration_limit_completes_and_loses_nothing() {
         .unwrap()
     });
     assert_eq!(report.status, SessionStatus::Complete, "{report}");
-    // 300 ms of capture time by the frames' timestamps (33.3 ms apart,
-    // delivered every 10 ms): the shots stamped 0, 33.3, …, 300 ms − ε,
-    // i.e. exactly 10, however fast or slow the machine.
+    // 310 ms of capture time by the shots' timestamps (33.3 ms apart, each
+    // stamped by its first-arrived camera, 0-0.5 ms after the slot;
+    // delivered every 10 ms): the shots at 0, 33.3, …, 300 ms, i.e. exactly
+    // 10, however fast or slow the machine.
     assert_eq!(report.shots_persisted, 10, "{report}");
     for c in &report.cameras {
         assert_eq!(c.end, scanbooth::pipeline::CameraEnd::Stopped);

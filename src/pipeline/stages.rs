@@ -386,13 +386,24 @@ pub(crate) fn assembly_stage(
 ) {
     let mut deferred: Vec<Deferred> = Vec::new();
     let mut routed: BTreeMap<u16, u64> = BTreeMap::new();
+    // The assembler's clock stands still while this stage is blocked
+    // handing shots to persistence: the frames that pile up meanwhile are
+    // late because of us, not because a camera stalled, so that time must
+    // not count towards a shot's timeout (a slow disk under blocking
+    // backpressure would otherwise turn into incomplete shots).
+    let mut blocked = Duration::ZERO;
+    let clock = |blocked: Duration| {
+        let now = Instant::now();
+        now.checked_sub(blocked).unwrap_or(now)
+    };
     loop {
         let mut out: Vec<PersistMsg> = Vec::new();
-        let started = Instant::now();
+        let started = clock(blocked);
         let last = match rx.recv_timeout(tick) {
             Ok(msg) => {
                 gauge.sample(rx.len());
-                let started = Instant::now();
+                let timed = Instant::now();
+                let started = clock(blocked);
                 let shots = match msg {
                     CameraMsg::Frame {
                         frame,
@@ -434,7 +445,7 @@ pub(crate) fn assembly_stage(
                     }
                 };
                 route(shots, &mut out, &mut deferred, &mut routed);
-                timer.record(started.elapsed());
+                timer.record(timed.elapsed());
                 false
             }
             Err(RecvTimeoutError::Timeout) => {
@@ -454,12 +465,14 @@ pub(crate) fn assembly_stage(
                 true
             }
         };
+        let sending = Instant::now();
         for msg in out {
             // Blocking: persist either takes it or is gone (then so are we).
             if tx.send(msg).is_err() {
                 return;
             }
         }
+        blocked += sending.elapsed();
         if last {
             return;
         }
