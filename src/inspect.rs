@@ -2,7 +2,7 @@
 //!
 //! [`inspect`] recognises a session folder (a directory with `session.json`),
 //! a PLY, an OBJ, a 16-bit depth PNG, a rig file (`.json`) or a model file
-//! (recognised by its magic bytes, whatever its extension) and returns an
+//! (recognised by its magic bytes whatever its extension, or by `.sbmodel`) and returns an
 //! [`Inspection`]: counts, bounds, cameras and every validation problem. A
 //! file that cannot be parsed at all is an error; a file that parses but is
 //! inconsistent (a rig that is not rigid, a session with a missing frame) is
@@ -250,6 +250,9 @@ pub fn inspect(path: &Path) -> Result<Inspection, InspectError> {
             inspect_session(path.parent().unwrap_or(Path::new(".")))
         }
         "json" => inspect_rig(path),
+        // Named as a model file but without the magic: the model reader
+        // says what is wrong with it.
+        "sbmodel" => inspect_model(path),
         _ => Err(unrecognised(format!(
             "unknown kind `.{ext}`: expected a session folder, .ply, .obj, .png, a rig .json or a model file"
         ))),

@@ -45,7 +45,7 @@ fn help_lists_only_working_commands() {
     assert_eq!(
         commands,
         [
-            "info", "capture", "merge", "register", "calib", "synth", "help"
+            "info", "capture", "merge", "session", "register", "calib", "synth", "help"
         ],
         "{text}"
     );

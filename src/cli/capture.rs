@@ -102,18 +102,19 @@ fn simulated_body(source: &CaptureSource) -> Result<Option<TriMesh>, CliError> {
 }
 
 pub fn run(args: CaptureArgs<'_>) -> Result<ExitCode, CliError> {
-    let rig = Rig::load(args.rig)?;
-    let faults: Vec<Fault> = args
-        .faults
-        .iter()
-        .map(|f| parse_fault(f))
-        .collect::<Result<_, _>>()?;
+    // The options first: a typo is reported before any file is read.
     if args.seconds.is_some_and(|s| !(s.is_finite() && s > 0.0)) {
         return Err(bad_input(format!(
             "--seconds {}: expected a positive number",
             args.seconds.unwrap_or_default()
         )));
     }
+    let faults: Vec<Fault> = args
+        .faults
+        .iter()
+        .map(|f| parse_fault(f))
+        .collect::<Result<_, _>>()?;
+    let rig = Rig::load(args.rig)?;
     let seed = match args.source {
         CaptureSource::SimulateSeed { seed, .. } => seed,
         _ => 0,

@@ -1,0 +1,380 @@
+//! docs/errors.md is the catalogue of the errors a user sees. Every entry
+//! there (a line `- «pattern» (exit N) — …`) has a trigger here that makes
+//! the real binary print it, and every trigger has an entry: the two lists
+//! must be equal, each trigger's stderr must match its pattern (`…` stands
+//! for any text, the pieces in between must appear in order) and its exit
+//! code must be the documented one.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_scanbooth"))
+}
+
+fn run(args: &[&str], cwd: &Path) -> Output {
+    bin().args(args).current_dir(cwd).output().unwrap()
+}
+
+fn write(dir: &Path, name: &str, bytes: &[u8]) -> String {
+    std::fs::write(dir.join(name), bytes).unwrap();
+    name.to_string()
+}
+
+fn info(dir: &Path, name: &str, bytes: &[u8]) -> Output {
+    let f = write(dir, name, bytes);
+    run(&["info", &f], dir)
+}
+
+fn png(color_type: u8, bit_depth: u8, w: u32, h: u32) -> Vec<u8> {
+    fn chunk(kind: &[u8], data: &[u8]) -> Vec<u8> {
+        let mut c = (data.len() as u32).to_be_bytes().to_vec();
+        let mut body = kind.to_vec();
+        body.extend_from_slice(data);
+        c.extend_from_slice(&body);
+        c.extend_from_slice(&crc32fast::hash(&body).to_be_bytes());
+        c
+    }
+    let mut ihdr = w.to_be_bytes().to_vec();
+    ihdr.extend_from_slice(&h.to_be_bytes());
+    ihdr.extend_from_slice(&[bit_depth, color_type, 0, 0, 0]);
+    let mut out = vec![0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n'];
+    out.extend(chunk(b"IHDR", &ihdr));
+    out.extend(chunk(b"IEND", &[]));
+    out
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let p = e.path();
+        if p.is_dir() {
+            copy_dir(&p, &to.join(e.file_name()));
+        } else {
+            std::fs::copy(&p, to.join(e.file_name())).unwrap();
+        }
+    }
+}
+
+/// A copy of the tiny fixture session in `dir/name`, its manifest edited by `edit`.
+fn tiny_session(dir: &Path, name: &str, edit: impl FnOnce(&mut serde_json::Value)) -> String {
+    let to = dir.join(name);
+    copy_dir(&root().join("fixtures/sessions/tiny"), &to);
+    let m = to.join("session.json");
+    let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(&m).unwrap()).unwrap();
+    edit(&mut v);
+    std::fs::write(&m, serde_json::to_vec_pretty(&v).unwrap()).unwrap();
+    name.to_string()
+}
+
+fn rig_with(dir: &Path, name: &str, edit: impl FnOnce(&mut serde_json::Value)) -> String {
+    let mut v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(root().join("calib/booth6.json")).unwrap()).unwrap();
+    edit(&mut v);
+    write(dir, name, &serde_json::to_vec_pretty(&v).unwrap())
+}
+
+const PLY_XYZ: &str = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n\
+property float y\nproperty float z\n";
+
+type Trigger = fn(&Path) -> Output;
+
+/// (pattern exactly as in docs/errors.md, trigger).
+const TRIGGERS: &[(&str, Trigger)] = &[
+    ("…: no such file or folder", |d| {
+        run(&["info", "missing.ply"], d)
+    }),
+    (
+        "…: unknown kind `.xyz`: expected a session folder, .ply, .obj, .png, a rig .json or a model file",
+        |d| info(d, "cloud.xyz", b"0 0 0\n"),
+    ),
+    (
+        "…: empty file (expected a PLY header starting with `ply`)",
+        |d| info(d, "empty.ply", b""),
+    ),
+    (
+        "…: the header declares … `vertex` elements needing at least … bytes, but only … bytes follow the header (truncated file?)",
+        |d| {
+            info(
+                d,
+                "cut.ply",
+                format!("{PLY_XYZ}end_header\n0 0 0\n").as_bytes(),
+            )
+        },
+    ),
+    ("…: the header declares no `vertex` element", |d| {
+        info(
+                d,
+                "faces.ply",
+                b"ply\nformat ascii 1.0\nelement face 0\nproperty list uchar int vertex_indices\nend_header\n",
+            )
+    }),
+    (
+        "…: … vertices have NaN or infinite coordinates (first: vertex …)",
+        |d| {
+            let mut b =
+                b"ply\nformat binary_little_endian 1.0\nelement vertex 1\nproperty float x\n\
+property float y\nproperty float z\nend_header\n"
+                    .to_vec();
+            for v in [f32::NAN, 0.0, 0.0] {
+                b.extend_from_slice(&v.to_le_bytes());
+            }
+            info(d, "nan.ply", &b)
+        },
+    ),
+    (
+        "…: face … references vertex … but there are … vertices",
+        |d| {
+            let text = format!(
+                "{PLY_XYZ}element face 1\nproperty list uchar int vertex_indices\nend_header\n\
+0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n"
+            );
+            info(d, "face.ply", text.as_bytes())
+        },
+    ),
+    (
+        "…:2: face index … refers to nothing: … defined before this line",
+        |d| info(d, "idx.obj", b"v 0 0 0\nf 1 2 3\n"),
+    ),
+    (
+        "…:2: face index 0 is invalid (OBJ indices start at 1)",
+        |d| info(d, "zero.obj", b"v 0 0 0\nf 0 1 1\n"),
+    ),
+    ("…:1: `v` expects three numbers x y z, found `…`", |d| {
+        info(d, "short.obj", b"v 0 0\n")
+    }),
+    ("…: face has more than 65536 vertices", |d| {
+        let mut t = String::from("v 0 0 0\nf");
+        for _ in 0..70_000 {
+            t.push_str(" 1");
+        }
+        info(d, "big.obj", t.as_bytes())
+    }),
+    ("…: not a valid PNG: …", |d| {
+        info(d, "text.png", b"this is not a PNG")
+    }),
+    (
+        "…: PNG colour type is 8-bit RGB, expected 16-bit grayscale",
+        |d| info(d, "photo.png", &png(2, 8, 4, 4)),
+    ),
+    (
+        "…: PNG header declares 100000x100000 pixels, accepted are 1 to 100000000 pixels",
+        |d| info(d, "huge.png", &png(0, 16, 100_000, 100_000)),
+    ),
+    ("…:1:…: …EOF while parsing…", |d| {
+        let f = write(d, "cut.json", b"{\"version\": 1,");
+        run(&["calib", "check", &f], d)
+    }),
+    (
+        "rig calibration file …: No such file or directory…",
+        |d| run(&["calib", "check", "nowhere.json"], d),
+    ),
+    (
+        "cameras[2].camera_to_world: not a rigid transform: …expected a row-major 4×4 rigid transform (orthonormal rotation, det +1, last row 0 0 0 1)",
+        |d| {
+            let f = rig_with(d, "sheared.json", |v| {
+                v["cameras"][2]["camera_to_world"][0][1] = serde_json::json!(0.3);
+            });
+            run(&["calib", "check", &f], d)
+        },
+    ),
+    (
+        "cameras[4].fx: focal length must be > 0 px and finite, got -1",
+        |d| {
+            let f = rig_with(d, "fx.json", |v| {
+                v["cameras"][4]["fx"] = serde_json::json!(-1.0)
+            });
+            run(&["calib", "check", &f], d)
+        },
+    ),
+    (
+        "…: no session.json: not a session folder (or recording crashed before its first manifest)",
+        |d| {
+            std::fs::create_dir_all(d.join("photos")).unwrap();
+            run(&["merge", "photos", "--out", "m.ply"], d)
+        },
+    ),
+    (
+        "…session.json: field `format_version` is 7, this build reads version 1 only",
+        |d| {
+            let s = tiny_session(d, "future", |v| v["format_version"] = serde_json::json!(7));
+            run(&["merge", &s, "--out", "m.ply"], d)
+        },
+    ),
+    (
+        "…: invalid session, … problem(s):…crc32 … differs from the manifest's …",
+        |d| {
+            let s = tiny_session(d, "damaged", |_| {});
+            let f = d.join(&s).join("cam0/000000.depth.png");
+            let mut b = std::fs::read(&f).unwrap();
+            let n = b.len();
+            b[n - 20] ^= 0xff;
+            std::fs::write(&f, b).unwrap();
+            run(&["merge", &s, "--out", "m.ply"], d)
+        },
+    ),
+    ("…: --shot 99: the session has 2 shot(s)", |d| {
+        let s = root().join("fixtures/sessions/tiny");
+        run(
+            &[
+                "merge",
+                s.to_str().unwrap(),
+                "--shot",
+                "99",
+                "--out",
+                "m.ply",
+            ],
+            d,
+        )
+    }),
+    (
+        "…: already exists and is not an empty folder; refusing to mix sessions",
+        |d| {
+            std::fs::create_dir_all(d.join("used")).unwrap();
+            std::fs::write(d.join("used/notes.txt"), b"x").unwrap();
+            let rig = root().join("calib/booth6-160x120.json");
+            let body = root().join("fixtures/sessions/demo/ground_truth/body.ply");
+            run(
+                &[
+                    "capture",
+                    "--rig",
+                    rig.to_str().unwrap(),
+                    "--simulate",
+                    body.to_str().unwrap(),
+                    "--shots",
+                    "1",
+                    "--out",
+                    "used",
+                ],
+                d,
+            )
+        },
+    ),
+    ("--seconds 0: expected a positive number", |d| {
+        run(&["capture", "--seconds=0", "--seed", "1", "--out", "x"], d)
+    }),
+    (
+        "…: magic bytes …, expected \"SBMODEL\\0\" (not a scanbooth model file)",
+        |d| {
+            let mut b = b"XBMODEL\0".to_vec();
+            b.extend_from_slice(&[0u8; 40]);
+            info(d, "fake.sbmodel", &b)
+        },
+    ),
+    (
+        "…: checksum mismatch: stored CRC-32 …, contents give … (the file is corrupt)",
+        |d| {
+            let seed = root().join("fuzz/seeds/model_file/pca2x4.sbmodel");
+            let mut b = std::fs::read(seed).unwrap();
+            let n = b.len();
+            b[n - 12] ^= 0x55;
+            info(d, "flipped.sbmodel", &b)
+        },
+    ),
+    (
+        "…: truncated: 20 bytes, expected 28 (preamble and checksum)",
+        |d| {
+            let seed = root().join("fuzz/seeds/model_file/pca2x4.sbmodel");
+            let b = std::fs::read(seed).unwrap();
+            info(d, "cut.sbmodel", &b[..20])
+        },
+    ),
+    (
+        "…: `[0].vertex`: vertex 99999999 does not exist (the template has 13380 vertices)",
+        |d| {
+            let lm = write(
+                d,
+                "lm.json",
+                br#"[{"vertex": 99999999, "point": [0, 1, 0]}]"#,
+            );
+            let body = root().join("fixtures/sessions/demo/ground_truth/body.ply");
+            run(
+                &[
+                    "register",
+                    "--target",
+                    body.to_str().unwrap(),
+                    "--landmarks",
+                    &lm,
+                    "--out",
+                    "r.ply",
+                ],
+                d,
+            )
+        },
+    ),
+    (
+        "…session.json: field `format` is \"holiday\", expected \"scanbooth-session\"",
+        |d| {
+            std::fs::create_dir_all(d.join("trip")).unwrap();
+            std::fs::write(d.join("trip/session.json"), br#"{"format": "holiday"}"#).unwrap();
+            run(&["session", "purge", "--yes", "trip"], d)
+        },
+    ),
+];
+
+/// `…`-separated pieces of `pattern` appear in `text` in order.
+fn matches(pattern: &str, text: &str) -> bool {
+    let mut rest = text;
+    for piece in pattern.split('…').filter(|p| !p.is_empty()) {
+        match rest.find(piece) {
+            Some(i) => rest = &rest[i + piece.len()..],
+            None => return false,
+        }
+    }
+    true
+}
+
+/// (pattern, exit code) of every catalogue entry.
+fn catalogue() -> Vec<(String, i32)> {
+    let text = std::fs::read_to_string(root().join("docs/errors.md")).unwrap();
+    text.lines()
+        .filter_map(|l| l.strip_prefix("- «"))
+        .map(|l| {
+            let (pattern, rest) = l.split_once('»').expect("an entry closes its «pattern»");
+            let code = rest
+                .trim_start()
+                .strip_prefix("(exit ")
+                .and_then(|r| r.split_once(')'))
+                .and_then(|(c, _)| c.parse().ok())
+                .unwrap_or_else(|| panic!("entry «{pattern}» has no (exit N)"));
+            (pattern.to_string(), code)
+        })
+        .collect()
+}
+
+#[test]
+fn every_catalogue_entry_has_a_trigger_and_every_trigger_an_entry() {
+    let doc: Vec<String> = catalogue().into_iter().map(|(p, _)| p).collect();
+    let ours: Vec<String> = TRIGGERS.iter().map(|(p, _)| p.to_string()).collect();
+    for p in &doc {
+        assert!(ours.contains(p), "docs/errors.md «{p}» has no trigger here");
+    }
+    for p in &ours {
+        assert!(doc.contains(p), "trigger «{p}» is not in docs/errors.md");
+    }
+    assert!(doc.len() >= 25, "{} entries", doc.len());
+}
+
+#[test]
+fn every_catalogue_entry_is_what_the_binary_prints() {
+    let codes: std::collections::BTreeMap<String, i32> = catalogue().into_iter().collect();
+    let tmp = tempfile::tempdir().unwrap();
+    for (k, (pattern, trigger)) in TRIGGERS.iter().enumerate() {
+        let dir = tmp.path().join(format!("t{k}"));
+        std::fs::create_dir_all(&dir).unwrap();
+        let o = trigger(&dir);
+        let out = format!(
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(matches(pattern, &out), "«{pattern}» not in:\n{out}");
+        let want = codes.get(*pattern).copied().unwrap_or(-1);
+        assert_eq!(o.status.code(), Some(want), "«{pattern}»:\n{out}");
+    }
+}
