@@ -34,6 +34,7 @@ pub mod body;
 pub mod calib;
 pub mod depth;
 pub mod error;
+pub mod fit;
 pub mod geom;
 pub mod inspect;
 pub mod io;

@@ -1,0 +1,686 @@
+//! The fit: input checks, initialisation in the four facings, the stage
+//! schedule (rigid → pose → pose + shape) with annealed distances and prior
+//! weights, and the result.
+//!
+//! **Initialisation.** The mean body (β = 0) in the canonical pose, turned
+//! about +Y by each facing of [`FitOptions::facings_deg`] (0/90/180/270°:
+//! the customer stands in the booth facing roughly +Z, but a back-to-front
+//! fit must be impossible) and placed on the scan: bounding-box centres
+//! agree in x and z, lowest points agree in y. Each facing runs the first
+//! stage; the one with the lowest truncated score (mean over both query
+//! sets of `min(d, τ)²`, pairs failing the normal test counting `τ²`) is
+//! kept and fitted on.
+//!
+//! **Stages.** Each outer iteration refreshes the pairs at the current
+//! state (distance bound annealed linearly from `max_dist[0]` to
+//! `max_dist[1]` over the first `anneal` iterations, prior weights
+//! geometrically from `prior[0]` to `prior[1]`) and takes one accepted
+//! Levenberg-Marquardt step ([`super::lm`]). A stage ends when, after
+//! annealing, the largest step component is below `step_tolerance`
+//! (converged), when no damping gives a decrease (stalled), or after
+//! `iterations` (max iterations).
+
+use super::FitModel;
+use super::correspond::{PairOptions, Pairs, ScanData, make_pairs};
+use super::error::FitError;
+use super::jacobian::{Evaluator, FitState, ParamLayout};
+use super::lm::{add_priors, damped_step, data_normal_equations};
+use super::prior::{AxisRanges, JointLimits, PriorWeights, prior_energy, prior_residuals};
+use super::stats::{ResidualStats, one_rings, residual_stats, vertex_normals};
+use crate::geom::{KdTree, PointCloud, TriMesh};
+use crate::model::instance::InstancePose;
+use crate::register::Kernel;
+use glam::{DQuat, DVec3, Vec3};
+use serde::Serialize;
+use std::time::Instant;
+
+/// What a stage frees.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StageKind {
+    /// Root head and root rotation only.
+    Rigid,
+    /// Rigid plus every free bone.
+    Pose,
+    /// Pose plus the shape coefficients.
+    PoseShape,
+}
+
+/// One stage of the schedule.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StageOptions {
+    /// What it frees.
+    pub kind: StageKind,
+    /// Outer iterations (pair refreshes) at most.
+    pub iterations: usize,
+    /// Iterations over which distances and weights are annealed.
+    pub anneal: usize,
+    /// Pair distance bound (m), from → to.
+    pub max_dist: [f64; 2],
+    /// Prior weights, from → to (geometric).
+    pub prior: [PriorWeights; 2],
+}
+
+/// How to fit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FitOptions {
+    /// Shape coefficients fitted (the first PCA components).
+    pub components: usize,
+    /// Model vertices sampled for pairs.
+    pub model_samples: usize,
+    /// Scan points queried scan → model.
+    pub scan_samples: usize,
+    /// Scan points kept in the kd-tree (an even subsample of the cloud).
+    pub scan_points: usize,
+    /// Pairs whose normals differ more are dropped (degrees).
+    pub max_normal_angle_deg: f64,
+    /// Tukey threshold as a multiple of the current distance bound.
+    pub kernel_factor: f64,
+    /// `λ_pt` (point-to-point beside point-to-plane).
+    pub point_weight: f64,
+    /// Residual scale σ of the data energy (m).
+    pub sigma: f64,
+    /// Weight of scan → model pairs.
+    pub scan_to_model_weight: f64,
+    /// Bones not fitted (they follow their parents): fingers, thumbs, toes
+    /// and the rigid hip links by default.
+    pub frozen_bones: Vec<String>,
+    /// Joint limits of the pose prior.
+    pub limits: JointLimits,
+    /// Facings about +Y tried at the start (degrees; 0 = facing +Z).
+    pub facings_deg: Vec<f64>,
+    /// The schedule.
+    pub stages: Vec<StageOptions>,
+    /// Convergence: the largest step component (m, rad, std) below this.
+    pub step_tolerance: f64,
+    /// Truncation τ of the facing score (m).
+    pub facing_tau: f64,
+    /// Scan points within this distance of the fitted mesh are inliers (m).
+    pub inlier_threshold: f64,
+    /// Plausibility: the fit is refused when the scan → model mean exceeds
+    /// this (m) ...
+    pub plausible_mean: f64,
+    /// ... or the inlier fraction is below this.
+    pub plausible_inliers: f64,
+}
+
+fn pw(shape: f64, pose: f64, limits: f64) -> PriorWeights {
+    PriorWeights {
+        shape,
+        pose,
+        limits,
+    }
+}
+
+impl Default for FitOptions {
+    /// The measured defaults (`docs/fit.md`).
+    fn default() -> Self {
+        FitOptions {
+            components: 20,
+            model_samples: 2500,
+            scan_samples: 3000,
+            scan_points: 30_000,
+            max_normal_angle_deg: 60.0,
+            kernel_factor: 1.0,
+            point_weight: 0.1,
+            sigma: 0.01,
+            scan_to_model_weight: 1.0,
+            frozen_bones: [
+                "LHipJoint",
+                "RHipJoint",
+                "LeftToeBase",
+                "RightToeBase",
+                "LeftFingerBase",
+                "RightFingerBase",
+                "LeftHandFinger1",
+                "RightHandFinger1",
+                "LThumb",
+                "RThumb",
+            ]
+            .iter()
+            .map(|s| (*s).to_string())
+            .collect(),
+            limits: JointLimits::default(),
+            facings_deg: vec![0.0, 90.0, 180.0, 270.0],
+            stages: vec![
+                StageOptions {
+                    kind: StageKind::Rigid,
+                    iterations: 12,
+                    anneal: 8,
+                    max_dist: [0.20, 0.06],
+                    prior: [pw(0.0, 0.0, 0.0); 2],
+                },
+                StageOptions {
+                    kind: StageKind::Pose,
+                    iterations: 15,
+                    anneal: 10,
+                    max_dist: [0.08, 0.03],
+                    prior: [pw(0.0, 1e-1, 10.0), pw(0.0, 1e-2, 10.0)],
+                },
+                StageOptions {
+                    kind: StageKind::PoseShape,
+                    iterations: 25,
+                    anneal: 15,
+                    max_dist: [0.04, 0.015],
+                    prior: [pw(1e-2, 1e-2, 10.0), pw(1e-3, 1e-3, 10.0)],
+                },
+            ],
+            step_tolerance: 1e-4,
+            facing_tau: 0.05,
+            inlier_threshold: 0.01,
+            plausible_mean: 0.03,
+            plausible_inliers: 0.5,
+        }
+    }
+}
+
+/// Why a stage (or the fit) stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Termination {
+    /// The step fell below the tolerance: the result is a local minimum.
+    Converged,
+    /// No damping reduced the energy with the current pairs: a local
+    /// minimum for them; the result is usable.
+    Stalled,
+    /// The iteration budget ran out; the result is the last accepted state
+    /// (usable, maybe not fully converged).
+    MaxIterations,
+    /// Too few pairs to continue (fewer than the unknowns); the state is the
+    /// last one with enough.
+    TooFewPairs,
+}
+
+/// What one stage did.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StageReport {
+    /// What it freed.
+    pub kind: StageKind,
+    /// Outer iterations run.
+    pub iterations: usize,
+    /// Why it stopped.
+    pub termination: Termination,
+    /// Total energy after its last accepted step (data + priors).
+    pub energy: f64,
+    /// Pairs of its last iteration (model → scan, scan → model).
+    pub pairs: (usize, usize),
+    /// Wall time (ms).
+    pub time_ms: f64,
+}
+
+/// The fit's result.
+#[derive(Debug, Clone)]
+pub struct FitResult {
+    /// Shape coefficients (standard deviations), [`FitOptions::components`].
+    pub beta: Vec<f64>,
+    /// The pose (local rotations, root head world m).
+    pub pose: InstancePose,
+    /// The facing the start kept (degrees about +Y).
+    pub facing_deg: f64,
+    /// Facing scores tried `(degrees, score)`.
+    pub facing_scores: Vec<(f64, f64)>,
+    /// Fitted body in the scan pose (world m, model triangles).
+    pub scan_mesh: TriMesh,
+    /// Fitted body in the canonical pose (body positions, m).
+    pub canonical_mesh: TriMesh,
+    /// Residual statistics of the scan-pose mesh against the scan.
+    pub residuals: ResidualStats,
+    /// Per stage of the kept facing.
+    pub stages: Vec<StageReport>,
+    /// Why the last stage stopped.
+    pub termination: Termination,
+    /// Initialisation and facing trials (ms).
+    pub init_ms: f64,
+    /// Residual statistics (ms).
+    pub stats_ms: f64,
+    /// Everything (ms).
+    pub total_ms: f64,
+}
+
+fn check_scan(scan: &PointCloud) -> Result<&[Vec3], FitError> {
+    if scan.positions.is_empty() {
+        return Err(FitError::EmptyCloud);
+    }
+    let normals = match &scan.normals {
+        Some(n) if n.len() == scan.positions.len() => n,
+        other => {
+            return Err(FitError::NoNormals {
+                points: scan.positions.len(),
+                found: other.as_ref().map_or(0, Vec::len),
+            });
+        }
+    };
+    if let Some(index) = scan.positions.iter().position(|p| !p.is_finite()) {
+        return Err(FitError::NonFinite {
+            field: "scan.positions",
+            index,
+        });
+    }
+    if let Some(index) = normals.iter().position(|p| !p.is_finite()) {
+        return Err(FitError::NonFinite {
+            field: "scan.normals",
+            index,
+        });
+    }
+    Ok(normals)
+}
+
+fn check_options(o: &FitOptions) -> Result<(), FitError> {
+    let bad = |field: String, expected: &'static str, got: String| {
+        Err(FitError::Option {
+            field,
+            expected,
+            got,
+        })
+    };
+    let pos = |x: f64| x.is_finite() && x > 0.0;
+    if o.model_samples == 0 || o.scan_samples == 0 || o.scan_points == 0 {
+        return bad(
+            "model_samples / scan_samples / scan_points".into(),
+            "≥ 1",
+            format!(
+                "{} / {} / {}",
+                o.model_samples, o.scan_samples, o.scan_points
+            ),
+        );
+    }
+    for (name, v) in [
+        ("sigma", o.sigma),
+        ("kernel_factor", o.kernel_factor),
+        ("facing_tau", o.facing_tau),
+        ("inlier_threshold", o.inlier_threshold),
+        ("step_tolerance", o.step_tolerance),
+    ] {
+        if !pos(v) {
+            return bad(name.into(), "a positive finite number", v.to_string());
+        }
+    }
+    if o.facings_deg.is_empty() || o.facings_deg.iter().any(|f| !f.is_finite()) {
+        return bad(
+            "facings_deg".into(),
+            "at least one finite angle",
+            format!("{:?}", o.facings_deg),
+        );
+    }
+    if o.stages.is_empty() {
+        return bad("stages".into(), "at least one stage", "none".into());
+    }
+    for (i, s) in o.stages.iter().enumerate() {
+        if s.iterations == 0 || !s.max_dist.iter().all(|d| pos(*d)) {
+            return bad(
+                format!("stages[{i}]"),
+                "iterations ≥ 1 and positive distances",
+                format!("{} iterations, max_dist {:?}", s.iterations, s.max_dist),
+            );
+        }
+        for p in &s.prior {
+            if ![p.shape, p.pose, p.limits]
+                .iter()
+                .all(|w| w.is_finite() && *w >= 0.0)
+            {
+                return bad(
+                    format!("stages[{i}].prior"),
+                    "finite weights ≥ 0",
+                    format!("{p:?}"),
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Every `ceil(n / k)`-th index of `0..n` (at most about `k`).
+fn strided(n: usize, k: usize) -> Vec<usize> {
+    let step = n.div_ceil(k.max(1)).max(1);
+    (0..n).step_by(step).collect()
+}
+
+/// The fit's working set.
+struct Problem<'e, 'a> {
+    ev: &'e Evaluator<'a>,
+    scan: ScanData,
+    samples: Vec<usize>,
+    free_bones: Vec<usize>,
+    limits: Vec<AxisRanges>,
+    options: &'e FitOptions,
+}
+
+impl Problem<'_, '_> {
+    fn layout(&self, kind: StageKind) -> ParamLayout {
+        let n = self.ev.bone_count();
+        match kind {
+            StageKind::Rigid => ParamLayout::new(n, true, &[0], 0),
+            StageKind::Pose => ParamLayout::new(n, true, &self.free_bones, 0),
+            StageKind::PoseShape => {
+                ParamLayout::new(n, true, &self.free_bones, self.ev.components())
+            }
+        }
+    }
+
+    fn pair_options(&self, max_dist: f64) -> PairOptions {
+        PairOptions {
+            max_dist,
+            max_normal_angle_deg: self.options.max_normal_angle_deg,
+            kernel: Kernel::Tukey {
+                k: self.options.kernel_factor * max_dist,
+            },
+            point_weight: self.options.point_weight,
+            sigma: self.options.sigma,
+            scan_to_model_weight: self.options.scan_to_model_weight,
+        }
+    }
+
+    fn positions_normals(&self, state: &FitState) -> Result<(Vec<DVec3>, Vec<Vec3>), FitError> {
+        let posed = self.ev.pose(state)?;
+        let positions = self.ev.vertices(&posed);
+        let normals = vertex_normals(&positions, self.ev.model().triangles);
+        Ok((positions, normals))
+    }
+
+    /// Runs one stage from `state`.
+    fn run_stage(
+        &self,
+        state: &mut FitState,
+        stage: &StageOptions,
+    ) -> Result<StageReport, FitError> {
+        let t0 = Instant::now();
+        let layout = self.layout(stage.kind);
+        let mut lambda = 1e-4;
+        let mut termination = Termination::MaxIterations;
+        let mut energy = f64::NAN;
+        let mut pairs_count = (0, 0);
+        let mut it = 0;
+        while it < stage.iterations {
+            let t = if stage.anneal <= 1 {
+                1.0
+            } else {
+                (it as f64 / (stage.anneal - 1) as f64).min(1.0)
+            };
+            let max_dist = stage.max_dist[0] + t * (stage.max_dist[1] - stage.max_dist[0]);
+            let geo = |a: f64, b: f64| {
+                if a > 0.0 && b > 0.0 {
+                    a * (b / a).powf(t)
+                } else {
+                    a + t * (b - a)
+                }
+            };
+            let [w0, w1] = stage.prior;
+            let weights = PriorWeights {
+                shape: geo(w0.shape, w1.shape),
+                pose: geo(w0.pose, w1.pose),
+                limits: geo(w0.limits, w1.limits),
+            };
+            it += 1;
+            let posed = self.ev.pose(state)?;
+            let positions = self.ev.vertices(&posed);
+            let normals = vertex_normals(&positions, self.ev.model().triangles);
+            let pairs = make_pairs(
+                &self.samples,
+                &positions,
+                &normals,
+                &self.scan,
+                &self.pair_options(max_dist),
+            );
+            pairs_count = (pairs.model_to_scan, pairs.scan_to_model);
+            if pairs.model_to_scan + pairs.scan_to_model < layout.len() {
+                termination = Termination::TooFewPairs;
+                break;
+            }
+            let (mut ne, e_data) = data_normal_equations(self.ev, &posed, &layout, &pairs);
+            let priors = prior_residuals(self.ev, &posed, &layout, &self.limits, &weights);
+            add_priors(&mut ne, &priors);
+            let e0 = e_data + prior_energy(&priors);
+            let mut accepted = None;
+            for _ in 0..8 {
+                let Some(step) = damped_step(&ne, lambda) else {
+                    lambda *= 10.0;
+                    continue;
+                };
+                let cand = self.ev.apply_step(state, &posed, &layout, step.as_slice());
+                let e1 = match self.energy(&cand, &pairs, &layout, &weights) {
+                    Ok(e) => e,
+                    Err(_) => f64::INFINITY,
+                };
+                if e1 < e0 {
+                    lambda = (lambda / 3.0).max(1e-9);
+                    accepted = Some((cand, e1, step.amax()));
+                    break;
+                }
+                lambda *= 4.0;
+            }
+            match accepted {
+                Some((cand, e1, step_max)) => {
+                    *state = cand;
+                    energy = e1;
+                    if t >= 1.0 && step_max < self.options.step_tolerance {
+                        termination = Termination::Converged;
+                        break;
+                    }
+                }
+                None => {
+                    energy = e0;
+                    if t >= 1.0 {
+                        termination = Termination::Stalled;
+                        break;
+                    }
+                    lambda = 1e-4;
+                }
+            }
+        }
+        Ok(StageReport {
+            kind: stage.kind,
+            iterations: it,
+            termination,
+            energy,
+            pairs: pairs_count,
+            time_ms: t0.elapsed().as_secs_f64() * 1e3,
+        })
+    }
+
+    /// Data + prior energy of `state` with `pairs` held fixed.
+    fn energy(
+        &self,
+        state: &FitState,
+        pairs: &Pairs,
+        layout: &ParamLayout,
+        weights: &PriorWeights,
+    ) -> Result<f64, FitError> {
+        let posed = self.ev.pose(state)?;
+        let positions: Vec<DVec3> = pairs
+            .vertices
+            .iter()
+            .map(|&i| self.ev.vertex(&posed, i))
+            .collect();
+        let priors = prior_residuals(self.ev, &posed, layout, &self.limits, weights);
+        Ok(pairs.energy(&positions) + prior_energy(&priors))
+    }
+
+    /// Truncated score of a state (module docs).
+    fn facing_score(&self, state: &FitState) -> Result<f64, FitError> {
+        let (positions, normals) = self.positions_normals(state)?;
+        let tau = self.options.facing_tau;
+        let cos_max = self.options.max_normal_angle_deg.to_radians().cos();
+        let mut total = 0.0;
+        for &i in &self.samples {
+            let v = positions[i];
+            total += match self.scan.tree.nearest(v.as_vec3()) {
+                Some(h) if self.scan.normals[h.index].dot(normals[i]) as f64 >= cos_max => {
+                    f64::from(h.dist_sq).min(tau * tau)
+                }
+                _ => tau * tau,
+            };
+        }
+        let pts: Vec<Vec3> = self
+            .samples
+            .iter()
+            .map(|&i| positions[i].as_vec3())
+            .collect();
+        let tree = KdTree::build(&pts);
+        for &k in &self.scan.samples {
+            total += match tree.nearest(self.scan.positions[k]) {
+                Some(h)
+                    if self.scan.normals[k].dot(normals[self.samples[h.index]]) as f64
+                        >= cos_max =>
+                {
+                    f64::from(h.dist_sq).min(tau * tau)
+                }
+                _ => tau * tau,
+            };
+        }
+        Ok(total / (self.samples.len() + self.scan.samples.len()) as f64)
+    }
+
+    /// The start state for a facing (module docs).
+    fn initial_state(&self, facing_deg: f64) -> Result<FitState, FitError> {
+        let emb = self.ev.model().encoding.embedding();
+        let mut pose = emb.canonical_pose();
+        let q_root = emb.canonical_bone_to_parent[0];
+        let turn = DQuat::from_rotation_y(facing_deg.to_radians());
+        pose.local_rotations[0] = (q_root.inverse() * turn * q_root).normalize();
+        let mut state = FitState {
+            pose,
+            beta: vec![0.0; self.ev.components()],
+        };
+        let posed = self.ev.pose(&state)?;
+        let verts = self.ev.vertices(&posed);
+        let (lo, hi) = bounds(verts.iter().copied());
+        let (slo, shi) = bounds(self.scan.positions.iter().map(|p| p.as_dvec3()));
+        let shift = DVec3::new(
+            0.5 * (slo.x + shi.x) - 0.5 * (lo.x + hi.x),
+            slo.y - lo.y,
+            0.5 * (slo.z + shi.z) - 0.5 * (lo.z + hi.z),
+        );
+        state.pose.root_head += shift;
+        Ok(state)
+    }
+}
+
+fn bounds(points: impl Iterator<Item = DVec3>) -> (DVec3, DVec3) {
+    points.fold(
+        (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+        |(lo, hi), p| (lo.min(p), hi.max(p)),
+    )
+}
+
+/// Fits `model` to `scan` (a merged booth cloud with normals, world m, +Y
+/// up, floor at y = 0) with `options` (module docs). Errors: an empty
+/// cloud, missing or wrong-count normals, NaN/∞ values, model parts that
+/// disagree, bad options, and a result that is not plausible (scan → model
+/// mean above [`FitOptions::plausible_mean`] or inliers below
+/// [`FitOptions::plausible_inliers`]).
+pub fn fit_body(
+    model: &FitModel<'_>,
+    scan: &PointCloud,
+    options: &FitOptions,
+) -> Result<FitResult, FitError> {
+    let t0 = Instant::now();
+    let normals = check_scan(scan)?;
+    check_options(options)?;
+    let ev = Evaluator::new(model, options.components)?;
+    let emb = model.encoding.embedding();
+    let keep = strided(scan.positions.len(), options.scan_points);
+    let positions: Vec<Vec3> = keep.iter().map(|&i| scan.positions[i]).collect();
+    let scan_normals: Vec<Vec3> = keep
+        .iter()
+        .map(|&i| normals[i].normalize_or_zero())
+        .collect();
+    let tree = KdTree::build(&positions);
+    let samples_scan = strided(positions.len(), options.scan_samples);
+    let free_bones: Vec<usize> = (0..ev.bone_count())
+        .filter(|&j| !options.frozen_bones.iter().any(|n| *n == emb.bone_names[j]))
+        .collect();
+    let problem = Problem {
+        ev: &ev,
+        scan: ScanData {
+            positions,
+            normals: scan_normals,
+            tree,
+            samples: samples_scan,
+        },
+        samples: strided(ev.vertex_count(), options.model_samples),
+        free_bones,
+        limits: options.limits.resolve(&emb.bone_names),
+        options,
+    };
+    // Facings: the first stage from each; keep the best score.
+    let mut best: Option<(f64, f64, FitState, StageReport)> = None;
+    let mut facing_scores = Vec::new();
+    for &facing in &options.facings_deg {
+        let mut state = problem.initial_state(facing)?;
+        let report = problem.run_stage(&mut state, &options.stages[0])?;
+        let score = problem.facing_score(&state)?;
+        facing_scores.push((facing, score));
+        if best.as_ref().is_none_or(|b| score < b.1) {
+            best = Some((facing, score, state, report));
+        }
+    }
+    let Some((facing_deg, _, mut state, first)) = best else {
+        return Err(FitError::Implausible {
+            reason: "no facing could be tried".into(),
+        });
+    };
+    let init_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let mut stages = vec![first];
+    for stage in &options.stages[1..] {
+        stages.push(problem.run_stage(&mut state, stage)?);
+    }
+    let t_stats = Instant::now();
+    let posed = ev.pose(&state)?;
+    let scan_positions = ev.vertices(&posed);
+    let canonical_state = FitState {
+        pose: emb.canonical_pose(),
+        beta: state.beta.clone(),
+    };
+    let canonical_positions = ev.vertices(&ev.pose(&canonical_state)?);
+    let rings = one_rings(ev.vertex_count(), model.triangles);
+    let stat_points: Vec<Vec3> = strided(problem.scan.positions.len(), 20_000)
+        .into_iter()
+        .map(|i| problem.scan.positions[i])
+        .collect();
+    let residuals = residual_stats(
+        &stat_points,
+        &problem.scan.tree,
+        &scan_positions,
+        model.triangles,
+        &rings,
+        options.inlier_threshold,
+    );
+    let stats_ms = t_stats.elapsed().as_secs_f64() * 1e3;
+    if !(residuals.scan_to_model_mean <= options.plausible_mean
+        && residuals.inlier_fraction >= options.plausible_inliers)
+    {
+        return Err(FitError::Implausible {
+            reason: format!(
+                "scan → model mean {:.1} mm (bound {:.1} mm), inlier fraction {:.2} within {:.0} mm (bound {:.2})",
+                residuals.scan_to_model_mean * 1e3,
+                options.plausible_mean * 1e3,
+                residuals.inlier_fraction,
+                options.inlier_threshold * 1e3,
+                options.plausible_inliers
+            ),
+        });
+    }
+    let to_mesh = |p: &[DVec3]| {
+        TriMesh::new(
+            p.iter().map(|v| v.as_vec3()).collect(),
+            model.triangles.to_vec(),
+        )
+    };
+    let termination = stages
+        .last()
+        .map_or(Termination::MaxIterations, |s| s.termination);
+    Ok(FitResult {
+        beta: state.beta.clone(),
+        pose: state.pose.clone(),
+        facing_deg,
+        facing_scores,
+        scan_mesh: to_mesh(&scan_positions),
+        canonical_mesh: to_mesh(&canonical_positions),
+        residuals,
+        stages,
+        termination,
+        init_ms,
+        stats_ms,
+        total_ms: t0.elapsed().as_secs_f64() * 1e3,
+    })
+}

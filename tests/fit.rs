@@ -1,0 +1,575 @@
+//! Model-based fitting (issue 7 item 1, paper §4.2): Jacobians against
+//! finite differences, fits to bodies not in the model's training set
+//! (a dense noisy cloud, the committed demo session, the same cloud turned
+//! back to front, one person in two poses), and bad input.
+//!
+//! The test model is built here: 80 adults of population seed 3 in relaxed
+//! poses (the 163-bone rig, DQS), local encoding with carried offsets, exact
+//! PCA; cached in a `OnceLock`. The fitted bodies come from population seed
+//! `FIXTURE_POPULATION_SEED` (the demo's), not in the training set.
+//!
+//! Needs `fixtures/makehuman/fetch` (or `$SCANBOOTH_MAKEHUMAN_DIR`); fails
+//! loudly when the cache is missing. Figures: `cargo test --test fit --
+//! --nocapture`.
+
+use glam::{DQuat, DVec3, Vec3};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use scanbooth::body::assets::Assets;
+use scanbooth::body::population::PopulationOptions;
+use scanbooth::body::pose::{PoseVariation, Poser};
+use scanbooth::body::regressor::{FitOptions as RegressorOptions, JointRegressor};
+use scanbooth::body::skeleton::Skeleton;
+use scanbooth::depth::ProcessOptions;
+use scanbooth::error::{Classify, ErrorClass};
+use scanbooth::fit::jacobian::{Evaluator, FitState, ParamLayout, VertexJacobian};
+use scanbooth::fit::prior::{JointLimits, PriorWeights, prior_residuals};
+use scanbooth::fit::{FitError, FitModel, FitOptions, FitResult, fit_body};
+use scanbooth::geom::{PointCloud, TriMesh};
+use scanbooth::model::encoding::Encoding;
+use scanbooth::model::instance::{InstancePose, SkeletonEmbedding};
+use scanbooth::model::local::LocalEncoding;
+use scanbooth::model::pca::{InMemorySource, Pca};
+use scanbooth::register::{MultiviewOptions, merge_shot};
+use scanbooth::synth::fixtures::FIXTURE_POPULATION_SEED;
+use scanbooth::synth::people::PeopleGenerator;
+use std::path::PathBuf;
+use std::sync::OnceLock;
+use std::time::Instant;
+
+/// Training set size and seed of the test model.
+const TRAINING: usize = 80;
+const TRAINING_SEED: u64 = 3;
+
+struct World {
+    truth: PeopleGenerator,
+    encoding: LocalEncoding,
+    pca: Pca,
+    triangles: Vec<[u32; 3]>,
+}
+
+impl World {
+    fn model(&self) -> FitModel<'_> {
+        FitModel {
+            encoding: &self.encoding,
+            pca: &self.pca,
+            triangles: &self.triangles,
+        }
+    }
+}
+
+fn world() -> &'static World {
+    static W: OnceLock<World> = OnceLock::new();
+    W.get_or_init(|| {
+        let assets = Assets::locate()
+            .expect("MakeHuman assets missing: run `fixtures/makehuman/fetch` first");
+        let t0 = Instant::now();
+        let training = PeopleGenerator::new(
+            &assets,
+            PopulationOptions {
+                seed: TRAINING_SEED,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let template = training.shaper().template();
+        let poser = Poser::load(&assets, template, "cmu_mb").unwrap();
+        let template_skeleton: Skeleton =
+            poser.skeleton(template, template.full_positions()).unwrap();
+        let template_body = template.base_body_mesh().positions;
+        let regressor = JointRegressor::fit_with_weights(
+            training.shaper(),
+            poser.rig(),
+            Some(poser.weights()),
+            &RegressorOptions::default(),
+        )
+        .unwrap();
+        eprintln!("joint regressor in {:.1} s", t0.elapsed().as_secs_f64());
+        let embedding = SkeletonEmbedding::new(
+            poser.rig(),
+            regressor,
+            poser.weights(),
+            &template_skeleton,
+            &template_body,
+            &[],
+        )
+        .unwrap();
+        let encoding = LocalEncoding::new(embedding, poser.weights().clone(), None).unwrap();
+        let t1 = Instant::now();
+        let rows: Vec<Vec<f64>> = (0..TRAINING)
+            .map(|i| {
+                let p = training.person(i, None).unwrap();
+                encoding.encode(&p.mesh.positions).unwrap().features
+            })
+            .collect();
+        let pca = Pca::fit(&mut InMemorySource::from_rows_f64(&rows).unwrap(), 40).unwrap();
+        eprintln!(
+            "{TRAINING} training bodies encoded + PCA ({} components) in {:.1} s",
+            pca.n_components(),
+            t1.elapsed().as_secs_f64()
+        );
+        let truth = PeopleGenerator::new(
+            &assets,
+            PopulationOptions {
+                seed: FIXTURE_POPULATION_SEED,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        World {
+            triangles: template.body_triangles().to_vec(),
+            truth,
+            encoding,
+            pca,
+        }
+    })
+}
+
+/// A dense cloud on `mesh`: `count` points uniform by area, each moved
+/// along its triangle normal by N(0, `noise` m), normals = triangle normals.
+fn sample_cloud(mesh: &TriMesh, count: usize, noise: f64, seed: u64) -> PointCloud {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let areas: Vec<f64> = mesh
+        .triangles
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|i| mesh.positions[i as usize].as_dvec3());
+            0.5 * (b - a).cross(c - a).length()
+        })
+        .collect();
+    let mut cdf = Vec::with_capacity(areas.len());
+    let mut acc = 0.0;
+    for a in &areas {
+        acc += a;
+        cdf.push(acc);
+    }
+    let normal = Normal::new(0.0, noise).unwrap();
+    let mut positions = Vec::with_capacity(count);
+    let mut normals = Vec::with_capacity(count);
+    for _ in 0..count {
+        let x = rng.random_range(0.0..acc);
+        let t = cdf.partition_point(|c| *c < x).min(cdf.len() - 1);
+        let [a, b, c] = mesh.triangles[t].map(|i| mesh.positions[i as usize].as_dvec3());
+        let (mut u, mut v): (f64, f64) = (rng.random_range(0.0..1.0), rng.random_range(0.0..1.0));
+        if u + v > 1.0 {
+            u = 1.0 - u;
+            v = 1.0 - v;
+        }
+        let n = (b - a).cross(c - a).normalize_or(DVec3::Y);
+        let p = a + u * (b - a) + v * (c - a) + normal.sample(&mut rng) * n;
+        positions.push(p.as_vec3());
+        normals.push(n.as_vec3());
+    }
+    PointCloud {
+        positions,
+        normals: Some(normals),
+        ..Default::default()
+    }
+}
+
+fn per_vertex_mm(a: &[Vec3], b: &[Vec3]) -> Vec<f64> {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| f64::from(x.distance(*y)) * 1e3)
+        .collect()
+}
+
+fn mean_p95(e: &[f64]) -> (f64, f64) {
+    let mut s = e.to_vec();
+    s.sort_by(f64::total_cmp);
+    let p95 = s[((0.95 * (s.len() - 1) as f64).round()) as usize];
+    (s.iter().sum::<f64>() / s.len() as f64, p95)
+}
+
+fn report(label: &str, r: &FitResult) {
+    eprintln!(
+        "{label}: facing {}° (scores {:?}), {:.0} ms (init {:.0}), stages {:?}",
+        r.facing_deg,
+        r.facing_scores
+            .iter()
+            .map(|(f, s)| format!("{f}:{:.2e}", s))
+            .collect::<Vec<_>>(),
+        r.total_ms,
+        r.init_ms,
+        r.stages
+            .iter()
+            .map(|s| format!(
+                "{:?} {} it {:?} {:.0} ms",
+                s.kind, s.iterations, s.termination, s.time_ms
+            ))
+            .collect::<Vec<_>>()
+    );
+    let s = &r.residuals;
+    eprintln!(
+        "  scan→model mean {:.2} / median {:.2} / p95 {:.2} mm, inliers {:.3}; model→scan mean {:.2} / median {:.2} / p95 {:.2} mm; |β|max {:.2}",
+        s.scan_to_model_mean * 1e3,
+        s.scan_to_model_median * 1e3,
+        s.scan_to_model_p95 * 1e3,
+        s.inlier_fraction,
+        s.model_to_scan_mean * 1e3,
+        s.model_to_scan_median * 1e3,
+        s.model_to_scan_p95 * 1e3,
+        r.beta.iter().fold(0.0f64, |a, b| a.max(b.abs()))
+    );
+}
+
+/// A random state: local rotations up to 0.4 rad, root turned, β in ±1.5.
+fn random_state(ev: &Evaluator<'_>, seed: u64) -> FitState {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let emb = ev.model().encoding.embedding();
+    let mut pose: InstancePose = emb.canonical_pose();
+    for q in &mut pose.local_rotations {
+        let axis = DVec3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        )
+        .normalize_or(DVec3::X);
+        *q = DQuat::from_axis_angle(axis, rng.random_range(0.05..0.4));
+    }
+    pose.root_head += DVec3::new(0.1, -0.05, 0.2);
+    FitState {
+        pose,
+        beta: (0..ev.components())
+            .map(|_| rng.random_range(-1.5..1.5))
+            .collect(),
+    }
+}
+
+#[test]
+fn every_jacobian_block_matches_central_differences() {
+    let w = world();
+    let model = w.model();
+    let ev = Evaluator::new(&model, 10).unwrap();
+    let state = random_state(&ev, 42);
+    let posed = ev.pose(&state).unwrap();
+    let emb = model.encoding.embedding();
+    let n = ev.bone_count();
+    let all: Vec<usize> = (0..n).collect();
+    let layout = ParamLayout::new(n, true, &all, ev.components());
+    let deep = emb.bone_names.iter().position(|b| b == "LeftHand").unwrap();
+    assert!(
+        ev.ancestors(deep).len() >= 7,
+        "LeftHand is deep in the chain"
+    );
+    // Vertices: a spread of the body plus the heaviest ones of LeftHand.
+    let mut vertices: Vec<usize> = (0..ev.vertex_count()).step_by(997).collect();
+    let weights = model.encoding.weights();
+    vertices.extend(
+        (0..ev.vertex_count())
+            .filter(|&i| weights.weight(i, deep) > 0.5)
+            .step_by(37)
+            .take(20),
+    );
+    let h = 1e-6;
+    let mut blocks: Vec<(&str, Vec<usize>)> = vec![
+        ("rigid (root head + root rotation)", vec![0, 1, 2, 3, 4, 5]),
+        ("LeftHand rotation", {
+            let b = layout.bone_index(deep).unwrap();
+            vec![b, b + 1, b + 2]
+        }),
+        (
+            "shape β",
+            (layout.shape_index()..layout.len()).collect::<Vec<_>>(),
+        ),
+    ];
+    blocks.push(("every bone rotation", (3..layout.shape_index()).collect()));
+    let mut jac = VertexJacobian::default();
+    let mut scratch = vec![(DVec3::ZERO, 0.0); n];
+    for (name, params) in &blocks {
+        let mut worst: f64 = 0.0;
+        for &p in params {
+            let mut delta = vec![0.0; layout.len()];
+            delta[p] = h;
+            let plus = ev
+                .pose(&ev.apply_step(&state, &posed, &layout, &delta))
+                .unwrap();
+            delta[p] = -h;
+            let minus = ev
+                .pose(&ev.apply_step(&state, &posed, &layout, &delta))
+                .unwrap();
+            let mut num = 0.0f64;
+            let mut den = 0.0f64;
+            for &i in &vertices {
+                ev.vertex_jacobian(&posed, i, &layout, &mut jac, &mut scratch);
+                let analytic = jac
+                    .columns
+                    .iter()
+                    .filter(|(c, _)| *c == p)
+                    .map(|(_, d)| *d)
+                    .sum::<DVec3>();
+                let fd = (ev.vertex(&plus, i) - ev.vertex(&minus, i)) / (2.0 * h);
+                num = num.max((analytic - fd).length());
+                den = den.max(fd.length());
+            }
+            if den > 1e-9 {
+                worst = worst.max(num / den);
+            }
+        }
+        eprintln!("Jacobian block {name}: max relative error {worst:.2e}");
+        assert!(worst < 1e-5, "{name}: relative error {worst:e}");
+    }
+    // The prior's Jacobian too (pose pull and active limits).
+    let tight = JointLimits {
+        bones: Vec::new(),
+        default_range: [[-5.0, 5.0]; 3],
+    };
+    let limits = tight.resolve(&emb.bone_names);
+    let weights = PriorWeights {
+        shape: 0.3,
+        pose: 0.2,
+        limits: 2.0,
+    };
+    let base = prior_residuals(&ev, &posed, &layout, &limits, &weights);
+    let mut worst: f64 = 0.0;
+    for p in 0..layout.len() {
+        let mut delta = vec![0.0; layout.len()];
+        delta[p] = h;
+        let plus = ev
+            .pose(&ev.apply_step(&state, &posed, &layout, &delta))
+            .unwrap();
+        delta[p] = -h;
+        let minus = ev
+            .pose(&ev.apply_step(&state, &posed, &layout, &delta))
+            .unwrap();
+        let rp = prior_residuals(&ev, &plus, &layout, &limits, &weights);
+        let rm = prior_residuals(&ev, &minus, &layout, &limits, &weights);
+        assert_eq!(rp.len(), base.len());
+        for ((r0, a), b) in base.iter().zip(&rp).zip(&rm) {
+            let fd = (a.value - b.value) / (2.0 * h);
+            let an: f64 = r0
+                .jacobian
+                .iter()
+                .filter(|(c, _)| *c == p)
+                .map(|(_, d)| d)
+                .sum();
+            worst = worst.max((an - fd).abs() / fd.abs().max(1e-3));
+        }
+    }
+    eprintln!("prior Jacobian: max relative error {worst:.2e}");
+    assert!(worst < 1e-5, "prior Jacobian relative error {worst:e}");
+}
+
+/// Guards, not bars (measured values with margin; `docs/fit.md`): mean and
+/// 95th percentile per-vertex error (mm) of the fitted scan-pose mesh
+/// against the ground truth, for the dense noisy cloud of a held-out body.
+const GUARD_DENSE_MEAN_MM: f64 = 12.0;
+const GUARD_DENSE_P95_MM: f64 = 30.0;
+
+/// A held-out person (fixture population, not the training seed) posed in
+/// its relaxed pose by the 163-bone rig with DQS, sampled densely with
+/// 1 mm noise.
+fn dense_case(index: usize) -> (Vec<Vec3>, PointCloud) {
+    let w = world();
+    let p = w.truth.person(index, None).unwrap();
+    let cloud = sample_cloud(&p.mesh, 60_000, 0.001, 100 + index as u64);
+    (p.mesh.positions, cloud)
+}
+
+#[test]
+fn fits_a_dense_noisy_cloud_of_a_held_out_body() {
+    let w = world();
+    let (truth, cloud) = dense_case(1);
+    let r = fit_body(&w.model(), &cloud, &FitOptions::default()).unwrap();
+    report("dense held-out body 1", &r);
+    let (mean, p95) = mean_p95(&per_vertex_mm(&r.scan_mesh.positions, &truth));
+    eprintln!("  per-vertex error vs truth: mean {mean:.2} mm, p95 {p95:.2} mm");
+    assert_eq!(r.facing_deg, 0.0);
+    assert!(
+        mean < GUARD_DENSE_MEAN_MM && p95 < GUARD_DENSE_P95_MM,
+        "mean {mean:.2} mm, p95 {p95:.2} mm"
+    );
+}
+
+#[test]
+fn a_cloud_turned_back_to_front_still_fits_front_to_front() {
+    let w = world();
+    let (truth, mut cloud) = dense_case(1);
+    // 180° about +Y through the booth centre: x → −x, z → −z.
+    let turn = |v: Vec3| Vec3::new(-v.x, v.y, -v.z);
+    for p in &mut cloud.positions {
+        *p = turn(*p);
+    }
+    for n in cloud.normals.as_mut().unwrap() {
+        *n = turn(*n);
+    }
+    let truth: Vec<Vec3> = truth.into_iter().map(turn).collect();
+    let r = fit_body(&w.model(), &cloud, &FitOptions::default()).unwrap();
+    report("dense body 1 turned 180°", &r);
+    let (mean, p95) = mean_p95(&per_vertex_mm(&r.scan_mesh.positions, &truth));
+    eprintln!("  per-vertex error vs truth: mean {mean:.2} mm, p95 {p95:.2} mm");
+    assert_eq!(r.facing_deg, 180.0, "scores {:?}", r.facing_scores);
+    assert!(
+        mean < GUARD_DENSE_MEAN_MM && p95 < GUARD_DENSE_P95_MM,
+        "mean {mean:.2} mm, p95 {p95:.2} mm"
+    );
+}
+
+/// Guard for the canonical meshes of one person fitted in two poses (mean
+/// per-vertex distance, mm).
+const GUARD_TWO_POSES_MM: f64 = 10.0;
+
+#[test]
+fn one_person_in_two_poses_gives_the_same_canonical_body() {
+    let w = world();
+    let poses = PoseVariation::default().sample_set(7, 2);
+    let mut canon = Vec::new();
+    for (k, pose) in poses.iter().enumerate() {
+        let p = w.truth.person(2, Some(*pose)).unwrap();
+        let cloud = sample_cloud(&p.mesh, 60_000, 0.001, 200 + k as u64);
+        let r = fit_body(&w.model(), &cloud, &FitOptions::default()).unwrap();
+        report(&format!("person 2, pose {k}"), &r);
+        canon.push(r.canonical_mesh.positions);
+    }
+    let (mean, p95) = mean_p95(&per_vertex_mm(&canon[0], &canon[1]));
+    eprintln!("two poses → canonical: mean {mean:.2} mm, p95 {p95:.2} mm");
+    assert!(mean < GUARD_TWO_POSES_MM, "mean {mean:.2} mm");
+}
+
+/// The issue's bar for the 640×480 demo session: mean < 6 mm, p95 < 15 mm
+/// per vertex against `ground_truth/body.ply`. Guards: what this test model
+/// reaches (measured, with margin; `docs/fit.md`).
+const DEMO_BAR_MEAN_MM: f64 = 6.0;
+const DEMO_BAR_P95_MM: f64 = 15.0;
+const GUARD_DEMO_MEAN_MM: f64 = 12.0;
+const GUARD_DEMO_P95_MM: f64 = 30.0;
+
+#[test]
+fn fits_the_demo_session_merged_by_the_pipeline() {
+    let w = world();
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/sessions/demo");
+    let session = scanbooth::io::session::Session::open(&dir).unwrap();
+    let rig = session.manifest().rig.clone();
+    let images: Vec<_> = rig
+        .cameras
+        .iter()
+        .map(|c| session.frame(0, c.id).unwrap())
+        .collect();
+    let t0 = Instant::now();
+    let merged = merge_shot(
+        &rig,
+        &images,
+        &ProcessOptions::default(),
+        &MultiviewOptions::default(),
+        0,
+    )
+    .unwrap();
+    eprintln!(
+        "demo merged: {} points in {:.2} s",
+        merged.cloud.len(),
+        t0.elapsed().as_secs_f64()
+    );
+    let truth = scanbooth::io::ply::read_ply(&dir.join("ground_truth/body.ply"))
+        .unwrap()
+        .into_mesh();
+    let r = fit_body(&w.model(), &merged.cloud, &FitOptions::default()).unwrap();
+    report("demo session", &r);
+    let (mean, p95) = mean_p95(&per_vertex_mm(&r.scan_mesh.positions, &truth.positions));
+    eprintln!(
+        "  demo per-vertex error vs ground truth: mean {mean:.2} mm, p95 {p95:.2} mm (bar {DEMO_BAR_MEAN_MM} / {DEMO_BAR_P95_MM} mm)"
+    );
+    assert_eq!(r.facing_deg, 0.0);
+    assert!(
+        mean < GUARD_DEMO_MEAN_MM && p95 < GUARD_DEMO_P95_MM,
+        "mean {mean:.2} mm, p95 {p95:.2} mm"
+    );
+}
+
+#[test]
+fn bad_input_errors_name_the_problem() {
+    let w = world();
+    let model = w.model();
+    let o = FitOptions::default();
+    let empty = fit_body(&model, &PointCloud::default(), &o).unwrap_err();
+    assert_eq!(empty, FitError::EmptyCloud);
+    assert!(empty.to_string().contains("scan.positions"), "{empty}");
+    let pts = vec![Vec3::new(0.0, 1.0, 0.0); 10];
+    let no_normals = fit_body(&model, &PointCloud::from_positions(pts.clone()), &o).unwrap_err();
+    assert_eq!(
+        no_normals,
+        FitError::NoNormals {
+            points: 10,
+            found: 0
+        }
+    );
+    assert!(
+        no_normals.to_string().contains("scan.normals"),
+        "{no_normals}"
+    );
+    let mut nan = PointCloud {
+        positions: pts.clone(),
+        normals: Some(vec![Vec3::Y; 10]),
+        ..Default::default()
+    };
+    nan.positions[4].y = f32::NAN;
+    let e = fit_body(&model, &nan, &o).unwrap_err();
+    assert_eq!(
+        e,
+        FitError::NonFinite {
+            field: "scan.positions",
+            index: 4
+        }
+    );
+    assert!(e.to_string().contains("scan.positions[4]"), "{e}");
+    let mut nan_n = nan.clone();
+    nan_n.positions[4].y = 1.0;
+    nan_n.normals.as_mut().unwrap()[7] = Vec3::NAN;
+    let e = fit_body(&model, &nan_n, &o).unwrap_err();
+    assert!(e.to_string().contains("scan.normals[7]"), "{e}");
+    assert_eq!(e.class(), ErrorClass::BadInput);
+    // A model whose PCA does not match the encoding.
+    let small = Pca::fit(
+        &mut InMemorySource::from_rows_f64(&[vec![0.0, 1.0], vec![1.0, 0.0], vec![2.0, 2.0]])
+            .unwrap(),
+        2,
+    )
+    .unwrap();
+    let bad_model = FitModel {
+        encoding: &w.encoding,
+        pca: &small,
+        triangles: &w.triangles,
+    };
+    let cloud = PointCloud {
+        positions: pts.clone(),
+        normals: Some(vec![Vec3::Y; 10]),
+        ..Default::default()
+    };
+    let e = fit_body(&bad_model, &cloud, &o).unwrap_err();
+    assert!(
+        matches!(e, FitError::ModelMismatch { expected, found: 2, .. } if expected == w.encoding.dim()),
+        "{e}"
+    );
+    assert!(e.to_string().contains("PCA dimension"), "{e}");
+    // A bad option names its field.
+    let mut bad = FitOptions::default();
+    bad.stages[1].max_dist = [0.05, -1.0];
+    let e = fit_body(&model, &cloud, &bad).unwrap_err();
+    assert!(e.to_string().contains("stages[1]"), "{e}");
+    // Not a person: a flat sheet of points far from any body.
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let sheet: Vec<Vec3> = (0..5000)
+        .map(|_| {
+            Vec3::new(
+                rng.random_range(-1.0..1.0),
+                0.5,
+                rng.random_range(-1.0..1.0),
+            )
+        })
+        .collect();
+    let e = fit_body(
+        &model,
+        &PointCloud {
+            normals: Some(vec![Vec3::Y; sheet.len()]),
+            positions: sheet,
+            ..Default::default()
+        },
+        &o,
+    )
+    .unwrap_err();
+    assert!(
+        matches!(e, FitError::Implausible { .. }) && e.to_string().contains("scan → model mean"),
+        "{e}"
+    );
+}
