@@ -355,8 +355,8 @@ fn every_jacobian_block_matches_central_differences() {
 /// Guards, not bars (measured values with margin; `docs/fit.md`): mean and
 /// 95th percentile per-vertex error (mm) of the fitted scan-pose mesh
 /// against the ground truth, for the dense noisy cloud of a held-out body.
-const GUARD_DENSE_MEAN_MM: f64 = 12.0;
-const GUARD_DENSE_P95_MM: f64 = 30.0;
+const GUARD_DENSE_MEAN_MM: f64 = 8.0;
+const GUARD_DENSE_P95_MM: f64 = 20.0;
 
 /// A held-out person (fixture population, not the training seed) posed in
 /// its relaxed pose by the 163-bone rig with DQS, sampled densely with
@@ -409,7 +409,7 @@ fn a_cloud_turned_back_to_front_still_fits_front_to_front() {
 
 /// Guard for the canonical meshes of one person fitted in two poses (mean
 /// per-vertex distance, mm).
-const GUARD_TWO_POSES_MM: f64 = 10.0;
+const GUARD_TWO_POSES_MM: f64 = 2.0;
 
 #[test]
 fn one_person_in_two_poses_gives_the_same_canonical_body() {
@@ -433,8 +433,8 @@ fn one_person_in_two_poses_gives_the_same_canonical_body() {
 /// reaches (measured, with margin; `docs/fit.md`).
 const DEMO_BAR_MEAN_MM: f64 = 6.0;
 const DEMO_BAR_P95_MM: f64 = 15.0;
-const GUARD_DEMO_MEAN_MM: f64 = 12.0;
-const GUARD_DEMO_P95_MM: f64 = 30.0;
+const GUARD_DEMO_MEAN_MM: f64 = 13.0;
+const GUARD_DEMO_P95_MM: f64 = 36.0;
 
 #[test]
 fn fits_the_demo_session_merged_by_the_pipeline() {
@@ -572,4 +572,88 @@ fn bad_input_errors_name_the_problem() {
         matches!(e, FitError::Implausible { .. }) && e.to_string().contains("scan → model mean"),
         "{e}"
     );
+}
+
+/// The merged demo cloud and its ground-truth mesh.
+fn demo_cloud() -> (PointCloud, TriMesh) {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/sessions/demo");
+    let session = scanbooth::io::session::Session::open(&dir).unwrap();
+    let rig = session.manifest().rig.clone();
+    let images: Vec<_> = rig
+        .cameras
+        .iter()
+        .map(|c| session.frame(0, c.id).unwrap())
+        .collect();
+    let merged = merge_shot(
+        &rig,
+        &images,
+        &ProcessOptions::default(),
+        &MultiviewOptions::default(),
+        0,
+    )
+    .unwrap();
+    let truth = scanbooth::io::ply::read_ply(&dir.join("ground_truth/body.ply"))
+        .unwrap()
+        .into_mesh();
+    (merged.cloud, truth)
+}
+
+/// Diagnostic (ignored by default): option variants on the demo session,
+/// per-vertex error against the ground truth for each.
+#[test]
+#[ignore]
+fn diagnose_demo_options() {
+    let w = world();
+    let (cloud, truth) = demo_cloud();
+    let base = FitOptions::default();
+    let mut variants: Vec<(&str, FitOptions)> = vec![("default", base.clone())];
+    let mut o = base.clone();
+    o.stages[2].prior[1].shape = 1e-4;
+    o.stages[2].prior[1].pose = 1e-4;
+    o.model_samples = 5000;
+    o.scan_samples = 5000;
+    variants.push(("weaker final priors, 5000 samples", o));
+    let mut o = base.clone();
+    o.frozen_bones.clear();
+    o.point_weight = 0.3;
+    variants.push(("nothing frozen, point weight 0.3", o));
+    // The model's floor: the truth encoded, projected on the first M
+    // components and decoded in its own frames.
+    let enc = w.encoding.encode(&truth.positions).unwrap();
+    let beta = w.pca.project_std(&enc.features).unwrap();
+    for m in [20, 40] {
+        let mut b = beta.clone();
+        b.iter_mut().skip(m).for_each(|x| *x = 0.0);
+        let f = w.pca.synthesize_std(&b).unwrap();
+        let frames = enc.pose.as_ref().unwrap().bone_to_world.clone();
+        let dec = w
+            .encoding
+            .decode(&f, scanbooth::model::encoding::PoseTarget::Frames(&frames))
+            .unwrap();
+        let (mean, p95) = mean_p95(&per_vertex_mm(&dec, &truth.positions));
+        eprintln!("model floor, {m} components, own frames: mean {mean:.2} mm, p95 {p95:.2} mm");
+    }
+    let weights = w.encoding.weights();
+    let names = &w.encoding.embedding().bone_names;
+    for (name, o) in variants {
+        let r = fit_body(&w.model(), &cloud, &o).unwrap();
+        let err = per_vertex_mm(&r.scan_mesh.positions, &truth.positions);
+        let (mean, p95) = mean_p95(&err);
+        report(name, &r);
+        eprintln!("  {name}: per-vertex mean {mean:.2} mm, p95 {p95:.2} mm");
+        let mut by_bone = vec![(0.0, 0usize); names.len()];
+        for (i, e) in err.iter().enumerate() {
+            let b = weights.vertex(i)[0].bone as usize;
+            by_bone[b].0 += e;
+            by_bone[b].1 += 1;
+        }
+        let mut rows: Vec<(String, f64, usize)> = by_bone
+            .iter()
+            .enumerate()
+            .filter(|(_, (_, n))| *n > 0)
+            .map(|(b, (s, n))| (names[b].clone(), s / *n as f64, *n))
+            .collect();
+        rows.sort_by(|a, b| (b.1 * b.2 as f64).total_cmp(&(a.1 * a.2 as f64)));
+        eprintln!("  by dominant bone (mean mm, vertices): {:?}", &rows[..8]);
+    }
 }

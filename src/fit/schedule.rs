@@ -89,6 +89,10 @@ pub struct FitOptions {
     pub limits: JointLimits,
     /// Facings about +Y tried at the start (degrees; 0 = facing +Z).
     pub facings_deg: Vec<f64>,
+    /// Iterations of the first stage run per facing trial (its annealing
+    /// shortened in proportion); the kept facing then runs the whole first
+    /// stage.
+    pub facing_iterations: usize,
     /// The schedule.
     pub stages: Vec<StageOptions>,
     /// Convergence: the largest step component (m, rad, std) below this.
@@ -142,6 +146,7 @@ impl Default for FitOptions {
             .collect(),
             limits: JointLimits::default(),
             facings_deg: vec![0.0, 90.0, 180.0, 270.0],
+            facing_iterations: 5,
             stages: vec![
                 StageOptions {
                     kind: StageKind::Rigid,
@@ -437,10 +442,9 @@ impl Problem<'_, '_> {
                     continue;
                 };
                 let cand = self.ev.apply_step(state, &posed, &layout, step.as_slice());
-                let e1 = match self.energy(&cand, &pairs, &layout, &weights) {
-                    Ok(e) => e,
-                    Err(_) => f64::INFINITY,
-                };
+                let e1 = self
+                    .energy(&cand, &pairs, &layout, &weights)
+                    .unwrap_or(f64::INFINITY);
                 if e1 < e0 {
                     lambda = (lambda / 3.0).max(1e-9);
                     accepted = Some((cand, e1, step.amax()));
@@ -602,26 +606,34 @@ pub fn fit_body(
         limits: options.limits.resolve(&emb.bone_names),
         options,
     };
-    // Facings: the first stage from each; keep the best score.
-    let mut best: Option<(f64, f64, FitState, StageReport)> = None;
+    // Facings: a short first stage from each; keep the best score.
+    let first = &options.stages[0];
+    let trial = StageOptions {
+        iterations: options.facing_iterations.clamp(1, first.iterations),
+        anneal: (first.anneal * options.facing_iterations)
+            .div_ceil(first.iterations.max(1))
+            .max(1),
+        ..first.clone()
+    };
+    let mut best: Option<(f64, f64, FitState)> = None;
     let mut facing_scores = Vec::new();
     for &facing in &options.facings_deg {
         let mut state = problem.initial_state(facing)?;
-        let report = problem.run_stage(&mut state, &options.stages[0])?;
+        problem.run_stage(&mut state, &trial)?;
         let score = problem.facing_score(&state)?;
         facing_scores.push((facing, score));
         if best.as_ref().is_none_or(|b| score < b.1) {
-            best = Some((facing, score, state, report));
+            best = Some((facing, score, problem.initial_state(facing)?));
         }
     }
-    let Some((facing_deg, _, mut state, first)) = best else {
+    let Some((facing_deg, _, mut state)) = best else {
         return Err(FitError::Implausible {
             reason: "no facing could be tried".into(),
         });
     };
     let init_ms = t0.elapsed().as_secs_f64() * 1e3;
-    let mut stages = vec![first];
-    for stage in &options.stages[1..] {
+    let mut stages = Vec::with_capacity(options.stages.len());
+    for stage in &options.stages {
         stages.push(problem.run_stage(&mut state, stage)?);
     }
     let t_stats = Instant::now();
