@@ -34,6 +34,7 @@ pub mod body;
 pub mod calib;
 pub mod depth;
 pub mod error;
+pub mod eval;
 pub mod geom;
 pub mod inspect;
 pub mod io;
