@@ -118,7 +118,7 @@ pub fn generate(
         .map(|i| {
             let p = ctx.people.person(i, None)?;
             let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-            if n % 25 == 0 || n == count {
+            if n.is_multiple_of(25) || n == count {
                 progress(&format!("eval: generated {n}/{count} people"));
             }
             Ok(p.mesh.positions)

@@ -69,7 +69,12 @@ impl Csv {
     /// The column named `name` parsed as numbers (empty cells → `None`).
     pub fn column_f64(&self, name: &str) -> Option<Vec<Option<f64>>> {
         let c = self.header.iter().position(|h| h == name)?;
-        Some(self.rows.iter().map(|r| r[c].parse().ok()).collect())
+        Some(
+            self.rows
+                .iter()
+                .map(|r| r.get(c).and_then(|x| x.parse().ok()))
+                .collect(),
+        )
     }
 }
 

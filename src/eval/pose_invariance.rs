@@ -145,12 +145,12 @@ fn pairwise(meshes: &[Vec<Vec3>]) -> (Vec<f64>, Vec<(usize, usize, f64)>) {
     let n = meshes.first().map_or(0, Vec::len);
     let mut per_vertex = vec![0.0; n];
     let mut pairs = Vec::new();
-    for a in 0..meshes.len() {
-        for b in a + 1..meshes.len() {
+    for (a, mesh_a) in meshes.iter().enumerate() {
+        for (b, mesh_b) in meshes.iter().enumerate().skip(a + 1) {
             let mut sum = 0.0;
-            for (i, (p, q)) in meshes[a].iter().zip(&meshes[b]).enumerate() {
+            for ((acc, p), q) in per_vertex.iter_mut().zip(mesh_a).zip(mesh_b) {
                 let d = (p.as_dvec3() - q.as_dvec3()).length() * 1e3;
-                per_vertex[i] += d;
+                *acc += d;
                 sum += d;
             }
             pairs.push((a, b, sum / n.max(1) as f64));

@@ -156,8 +156,8 @@ fn centred(x: &[f64]) -> Vec<f64> {
     let n = (x.len() / 3).max(1) as f64;
     let mut c = [0.0; 3];
     for v in x.chunks_exact(3) {
-        for a in 0..3 {
-            c[a] += v[a];
+        for (ca, va) in c.iter_mut().zip(v) {
+            *ca += va;
         }
     }
     x.chunks_exact(3)
