@@ -41,6 +41,7 @@ pub mod measure;
 pub mod model;
 pub mod pipeline;
 pub mod register;
+pub mod render;
 pub mod synth;
 
 pub use error::ErrorClass;

@@ -15,6 +15,7 @@
 
 pub mod atomic;
 pub mod depth_png;
+pub mod gltf;
 pub mod obj;
 pub mod ply;
 pub mod session;
