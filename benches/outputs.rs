@@ -46,7 +46,9 @@ fn bench(c: &mut Criterion) {
         b.iter(|| to_glb_bytes(black_box(&skinned)).expect("glb"))
     });
     group.bench_function("preview_1200x700", |b| {
-        b.iter(|| render_preview(black_box(&mesh), Some(black_box(&scan)), &options).expect("preview"))
+        b.iter(|| {
+            render_preview(black_box(&mesh), Some(black_box(&scan)), &options).expect("preview")
+        })
     });
     group.finish();
 }

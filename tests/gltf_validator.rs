@@ -10,7 +10,9 @@ use scanbooth::body::assets::Assets;
 use scanbooth::body::pose::Poser;
 use scanbooth::body::template::Template;
 use scanbooth::geom::{RigidTransform, TriMesh};
-use scanbooth::io::gltf::{GltfBone, SkinnedMesh, encode_skinned_glb, generator, write_skinned_glb};
+use scanbooth::io::gltf::{
+    GltfBone, SkinnedMesh, encode_skinned_glb, generator, write_skinned_glb,
+};
 use std::collections::HashMap;
 use std::path::Path;
 
@@ -19,7 +21,9 @@ fn body() -> SkinnedMesh {
     let assets = Assets::locate().expect("MakeHuman assets missing: run fixtures/makehuman/fetch");
     let template = Template::load(&assets).unwrap();
     let poser = Poser::load(&assets, &template, "cmu_mb").unwrap();
-    let skeleton = poser.skeleton(&template, template.full_positions()).unwrap();
+    let skeleton = poser
+        .skeleton(&template, template.full_positions())
+        .unwrap();
     let mesh = template.base_body_mesh();
     SkinnedMesh::new(&mesh, GltfBone::from_skeleton(&skeleton), poser.weights()).unwrap()
 }
@@ -27,7 +31,8 @@ fn body() -> SkinnedMesh {
 /// Two joints along +Y (hip at the origin, knee 0.5 m up, rotated 30° about
 /// Z in the bind pose), a strip of 6 vertices weighted between them.
 fn two_joints() -> SkinnedMesh {
-    let knee = RigidTransform::from_axis_angle(DVec3::Z, 30f64.to_radians(), DVec3::new(0.0, 0.5, 0.0));
+    let knee =
+        RigidTransform::from_axis_angle(DVec3::Z, 30f64.to_radians(), DVec3::new(0.0, 0.5, 0.0));
     let positions: Vec<Vec3> = (0..6)
         .map(|i| Vec3::new((i % 2) as f32 * 0.1, (i / 2) as f32 * 0.5, 0.0))
         .collect();
@@ -136,7 +141,10 @@ fn check_read_back(mesh: &SkinnedMesh, back: &ReadBack) -> f64 {
     assert_eq!(back.joint_names, names);
     for (v, w) in back.weights.iter().enumerate() {
         let sum: f64 = w.iter().map(|&x| f64::from(x)).sum();
-        assert!((sum - 1.0).abs() <= 1e-6, "vertex {v}: weights sum to {sum}");
+        assert!(
+            (sum - 1.0).abs() <= 1e-6,
+            "vertex {v}: weights sum to {sum}"
+        );
         assert!(w.iter().all(|&x| x >= 0.0));
     }
     for (j, (world, ibm)) in back.joint_world.iter().zip(&back.inverse_bind).enumerate() {
@@ -144,13 +152,19 @@ fn check_read_back(mesh: &SkinnedMesh, back: &ReadBack) -> f64 {
             .to_cols_array()
             .iter()
             .fold(0f64, |m, v| m.max(v.abs()));
-        assert!(err < 1e-5, "joint {j}: world · inverse bind differs from I by {err}");
+        assert!(
+            err < 1e-5,
+            "joint {j}: world · inverse bind differs from I by {err}"
+        );
         let frame = mesh.bones[j].bone_to_world.to_mat4();
         let ferr = (*world - frame)
             .to_cols_array()
             .iter()
             .fold(0f64, |m, v| m.max(v.abs()));
-        assert!(ferr < 1e-5, "joint {j}: node hierarchy gives a frame off by {ferr}");
+        assert!(
+            ferr < 1e-5,
+            "joint {j}: node hierarchy gives a frame off by {ferr}"
+        );
     }
     // LBS at the bind pose with the file's data moves nothing.
     let mut max_move = 0f64;
@@ -217,15 +231,24 @@ fn an_inconsistent_mesh_is_refused_with_the_field_named() {
     let mut mesh = two_joints();
     mesh.weights[3] = vec![(5, 1.0)];
     let err = encode_skinned_glb(&mesh).unwrap_err().to_string();
-    assert!(err.contains("weights[3]") && err.contains("bone index 5"), "{err}");
+    assert!(
+        err.contains("weights[3]") && err.contains("bone index 5"),
+        "{err}"
+    );
     let mut mesh = two_joints();
     mesh.weights[2] = vec![(0, 0.0)];
     let err = encode_skinned_glb(&mesh).unwrap_err().to_string();
-    assert!(err.contains("weights[2]") && err.contains("positive"), "{err}");
+    assert!(
+        err.contains("weights[2]") && err.contains("positive"),
+        "{err}"
+    );
     let mut mesh = two_joints();
     mesh.normals.pop();
     let err = encode_skinned_glb(&mesh).unwrap_err().to_string();
-    assert!(err.contains("normals") && err.contains("expected 6"), "{err}");
+    assert!(
+        err.contains("normals") && err.contains("expected 6"),
+        "{err}"
+    );
     let mut mesh = two_joints();
     mesh.bones[1].bone_to_world.rotation.x_axis *= 2.0;
     let err = encode_skinned_glb(&mesh).unwrap_err().to_string();
@@ -254,6 +277,9 @@ fn khronos_validator_reports_no_errors_on_the_body_glb() {
         write_skinned_glb(&path, &mesh).unwrap();
         let (ok, stdout) = validate(&path);
         assert!(ok, "validator failed on {name}:\n{stdout}");
-        assert!(stdout.contains(": 0 errors, 0 warnings"), "{name}:\n{stdout}");
+        assert!(
+            stdout.contains(": 0 errors, 0 warnings"),
+            "{name}:\n{stdout}"
+        );
     }
 }

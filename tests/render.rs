@@ -277,11 +277,36 @@ fn bad_inputs_are_errors_that_name_the_field() {
         width: 10,
         ..Default::default()
     };
-    let err = render_preview(&mesh, None, &options).unwrap_err().to_string();
+    let err = render_preview(&mesh, None, &options)
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("width") && err.contains("96"), "{err}");
     let empty = TriMesh::new(vec![Vec3::ZERO], vec![]);
     let err = render_preview(&empty, None, &PreviewOptions::default())
         .unwrap_err()
         .to_string();
     assert!(err.contains("triangles"), "{err}");
+}
+
+#[test]
+fn on_the_makehuman_body_the_local_distance_matches_the_oracle_near_the_surface() {
+    use scanbooth::body::assets::Assets;
+    use scanbooth::body::template::Template;
+    let assets = Assets::locate().expect("MakeHuman assets missing: run fixtures/makehuman/fetch");
+    let mesh = Template::load(&assets).unwrap().base_body_mesh();
+    let normals = mesh.vertex_normals();
+    let index = SurfaceDistance::new(&mesh).unwrap();
+    let mut rng = SplitMix(11);
+    let mut worst = 0f32;
+    for _ in 0..300 {
+        // A vertex pushed up to 30 mm in or out along its normal, jittered 5 mm.
+        let v = rng.below(mesh.positions.len());
+        let jitter = Vec3::new(rng.f32(), rng.f32(), rng.f32()) * 0.005;
+        let p = mesh.positions[v] + normals[v] * (0.03 * rng.f32()) + jitter;
+        worst = worst.max((index.distance(p) - brute_force_distance(&mesh, p)).abs());
+    }
+    assert!(
+        worst <= 1e-6,
+        "local distance differs from brute force by up to {worst} m"
+    );
 }

@@ -191,13 +191,19 @@ impl SkinnedMesh {
         if self.normals.len() != n {
             return Err(invalid(
                 "normals",
-                format!("expected {n} (one per position), found {}", self.normals.len()),
+                format!(
+                    "expected {n} (one per position), found {}",
+                    self.normals.len()
+                ),
             ));
         }
         if self.weights.len() != n {
             return Err(invalid(
                 "weights",
-                format!("expected {n} rows (one per position), found {}", self.weights.len()),
+                format!(
+                    "expected {n} rows (one per position), found {}",
+                    self.weights.len()
+                ),
             ));
         }
         if self.triangles.is_empty() {
@@ -238,13 +244,13 @@ impl SkinnedMesh {
                     ),
                 ));
             }
-            if let Some(p) = bone.parent {
-                if p >= b || p == j {
-                    return Err(invalid(
-                        format!("bones[{j}].parent"),
-                        format!("expected another bone's index below {b}, found {p}"),
-                    ));
-                }
+            if let Some(p) = bone.parent
+                && (p >= b || p == j)
+            {
+                return Err(invalid(
+                    format!("bones[{j}].parent"),
+                    format!("expected another bone's index below {b}, found {p}"),
+                ));
             }
         }
         // Acyclic: walking up from any bone reaches a root within b steps.
@@ -427,7 +433,12 @@ pub fn encode_skinned_glb(mesh: &SkinnedMesh) -> Result<(Vec<u8>, GlbReport), Gl
             .collect::<Vec<u8>>(),
     );
     let ibm_view = bin.push_f32s(mesh.bones.iter().flat_map(|b| {
-        let mut m = b.bone_to_world.inverse().to_mat4().to_cols_array().map(|v| v as f32);
+        let mut m = b
+            .bone_to_world
+            .inverse()
+            .to_mat4()
+            .to_cols_array()
+            .map(|v| v as f32);
         // Exact last row (0, 0, 0, 1): column-major indices 3, 7, 11, 15.
         m[3] = 0.0;
         m[7] = 0.0;
@@ -568,7 +579,7 @@ impl BinBuilder {
         let offset = self.bytes.len();
         let length = data.len();
         self.bytes.extend_from_slice(&data);
-        while self.bytes.len() % 4 != 0 {
+        while !self.bytes.len().is_multiple_of(4) {
             self.bytes.push(0);
         }
         (offset, length)
@@ -588,7 +599,7 @@ impl BinBuilder {
 /// padded; `bin` is already 4-aligned).
 fn glb_container(root: &Value, bin: &[u8]) -> Vec<u8> {
     let mut json_bytes = root.to_string().into_bytes();
-    while json_bytes.len() % 4 != 0 {
+    while !json_bytes.len().is_multiple_of(4) {
         json_bytes.push(b' ');
     }
     let total = 12 + 8 + json_bytes.len() + 8 + bin.len();
@@ -643,6 +654,9 @@ mod tests {
             weights: vec![vec![(0, 1.0)]; 3],
         };
         let err = to_glb_bytes(&mesh).unwrap_err().to_string();
-        assert!(err.contains("bones[0].parent") && err.contains("loops"), "{err}");
+        assert!(
+            err.contains("bones[0].parent") && err.contains("loops"),
+            "{err}"
+        );
     }
 }

@@ -1,12 +1,17 @@
 //! Distance from points to a triangle mesh's surface: a kd-tree over the
-//! vertices finds candidate triangles, an exact point-triangle test decides.
+//! vertices finds the nearest vertices, an exact point-triangle test over
+//! the triangles around them decides (a local check).
 //!
-//! Exactness: if the surface point nearest to `q` lies on triangle T at
-//! distance d, every vertex of T is within d + e of `q` (e = the longest
-//! edge of the mesh). Vertices are visited nearest first and each one's
-//! triangles tested; once a vertex is farther than `best + e`, no triangle
-//! left can beat `best`, so the search stops with the exact minimum.
-//! [`brute_force_distance`] is the oracle the tests compare against.
+//! When it is exact: the true nearest surface point lies on a triangle that
+//! has one of the [`CANDIDATE_VERTICES`] nearest vertices as a corner. That
+//! holds for points near a reasonably even mesh (the preview's scan points,
+//! millimetres to centimetres off a body of 1-3 cm triangles); far from a
+//! mesh with very uneven triangles it can overestimate. (A search that is
+//! exact everywhere, testing every vertex within `nearest + longest edge`,
+//! visits hundreds of vertices per point on the MakeHuman body, whose
+//! longest edge is 6.5 cm: 8 s instead of 0.2 s for 13 380 points on the
+//! loaded 2-core machine.) [`brute_force_distance`] is the oracle the tests
+//! compare against, also on the MakeHuman body near its surface.
 
 use super::RenderError;
 use crate::geom::{KdTree, TriMesh};
@@ -89,6 +94,9 @@ pub fn brute_force_distance(mesh: &TriMesh, p: Vec3) -> f32 {
         .sqrt()
 }
 
+/// Nearest vertices whose triangles [`SurfaceDistance::distance`] tests.
+pub const CANDIDATE_VERTICES: usize = 12;
+
 /// Point-to-surface distances against one mesh (built once, queried many
 /// times).
 pub struct SurfaceDistance<'m> {
@@ -164,32 +172,28 @@ impl<'m> SurfaceDistance<'m> {
         })
     }
 
-    /// Exact distance (m) from `p` to the surface; NaN for a non-finite `p`.
+    /// Distance (m) from `p` to the surface: the nearest of the triangles
+    /// around the [`CANDIDATE_VERTICES`] vertices nearest to `p`; NaN for a
+    /// non-finite `p`. See the module doc for when this is exact.
     pub fn distance(&self, p: Vec3) -> f32 {
-        let Some(first) = self.tree.nearest(p) else {
+        let hits = self.tree.k_nearest(p, CANDIDATE_VERTICES);
+        if hits.is_empty() {
             return f32::NAN;
-        };
-        let mut best_sq = f32::INFINITY;
-        let mut radius = first.dist_sq.sqrt() + self.max_edge;
-        // Grow the search ball until it covers best + longest edge.
-        loop {
-            let hits = self.tree.within_radius(p, radius * 1.0001 + 1e-9);
-            for hit in &hits {
-                let d = hit.dist_sq.sqrt();
-                if d > best_sq.sqrt() + self.max_edge {
-                    break;
-                }
-                for &t in &self.vertex_triangles[self.starts[hit.index]..self.starts[hit.index + 1]] {
-                    let [a, b, c] = self.mesh.triangles[t as usize].map(|i| self.mesh.positions[i as usize]);
-                    best_sq = best_sq.min(point_triangle_distance_sq(p, a, b, c));
-                }
-            }
-            let needed = best_sq.sqrt() + self.max_edge;
-            if needed <= radius {
-                return best_sq.sqrt();
-            }
-            radius = needed;
         }
+        let mut best_sq = f32::INFINITY;
+        for hit in &hits {
+            for &t in &self.vertex_triangles[self.starts[hit.index]..self.starts[hit.index + 1]] {
+                let [a, b, c] =
+                    self.mesh.triangles[t as usize].map(|i| self.mesh.positions[i as usize]);
+                best_sq = best_sq.min(point_triangle_distance_sq(p, a, b, c));
+            }
+        }
+        best_sq.sqrt()
+    }
+
+    /// Longest triangle edge of the mesh (m).
+    pub fn max_edge(&self) -> f32 {
+        self.max_edge
     }
 
     /// [`SurfaceDistance::distance`] for every point (m), in parallel.
@@ -215,7 +219,8 @@ mod tests {
         let d = point_triangle_distance_sq(Vec3::new(1.0, 1.0, 0.0), a, b, c);
         assert!((d - 0.5).abs() < 1e-6);
         // Degenerate (collinear) triangle: distance to the segment.
-        let d = point_triangle_distance_sq(Vec3::new(0.5, 1.0, 0.0), a, b, Vec3::new(2.0, 0.0, 0.0));
+        let d =
+            point_triangle_distance_sq(Vec3::new(0.5, 1.0, 0.0), a, b, Vec3::new(2.0, 0.0, 0.0));
         assert!((d - 1.0).abs() < 1e-6);
     }
 }

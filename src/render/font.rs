@@ -16,12 +16,12 @@ pub const GLYPH_HEIGHT: u32 = 7;
 
 type Glyph = [&'static str; 7];
 
-const BOX: Glyph = [
-    "#####", "#   #", "#   #", "#   #", "#   #", "#   #", "#####",
-];
+#[rustfmt::skip]
+const BOX: Glyph = ["#####", "#   #", "#   #", "#   #", "#   #", "#   #", "#####"];
 
 /// The rows of `c`'s glyph (`#` = ink), or `None` for a character the font
 /// lacks (drawn as a hollow box by [`draw_text`]).
+#[rustfmt::skip]
 pub fn glyph(c: char) -> Option<Glyph> {
     let c = if c.is_ascii_lowercase() && c != 'm' {
         c.to_ascii_uppercase()
@@ -113,7 +113,14 @@ pub fn text_height(scale: u32) -> u32 {
 /// Draws `text` with its top-left corner at (`x`, `y`) pixels, each cell a
 /// `scale`×`scale` square of `color`; whatever falls outside the image is
 /// clipped. Returns the number of pixels inked.
-pub fn draw_text(img: &mut RgbImage, x: i64, y: i64, text: &str, scale: u32, color: [u8; 3]) -> usize {
+pub fn draw_text(
+    img: &mut RgbImage,
+    x: i64,
+    y: i64,
+    text: &str,
+    scale: u32,
+    color: [u8; 3],
+) -> usize {
     let (w, h) = (i64::from(img.width()), i64::from(img.height()));
     let s = i64::from(scale);
     let mut inked = 0;

@@ -7,7 +7,8 @@
 //! (orthographic, +Y up, one scale for all three, fitted to the mesh's
 //! bounds with a margin); a legend band (`LEGEND_BAND` px) with the colour
 //! bar from 0 to [`PreviewOptions::max_distance_m`], ticks every quarter,
-//! labels in mm, and the scan's mean and 95th-percentile distances.
+//! labels in mm, and (right of the bar, in mm) the scan's mean and
+//! 95th-percentile distances.
 //!
 //! Scan points are splatted as small squares after the mesh; a point is
 //! hidden where it lies more than [`PreviewOptions::depth_tolerance_m`]
@@ -16,7 +17,7 @@
 
 use super::RenderError;
 use super::distance::SurfaceDistance;
-use super::font::{draw_text, text_height, text_width};
+use super::font::{draw_text, text_width};
 use super::ramp::ramp_color;
 use super::raster::{Panel, View, ViewSide, Viewport, rasterize};
 use crate::geom::{Aabb, PointCloud, TriMesh};
@@ -77,7 +78,10 @@ impl PreviewOptions {
     pub fn validate(&self) -> Result<(), RenderError> {
         let bad = |field, reason: String| Err(RenderError::BadOptions { field, reason });
         if !(96..=16384).contains(&self.width) {
-            return bad("width", format!("expected 96..=16384 px, found {}", self.width));
+            return bad(
+                "width",
+                format!("expected 96..=16384 px, found {}", self.width),
+            );
         }
         let min_h = LABEL_BAND + LEGEND_BAND + 32;
         if !(min_h..=16384).contains(&self.height) {
@@ -87,18 +91,27 @@ impl PreviewOptions {
             );
         }
         if !(0.0..=0.45).contains(&self.margin) {
-            return bad("margin", format!("expected 0..=0.45, found {}", self.margin));
+            return bad(
+                "margin",
+                format!("expected 0..=0.45, found {}", self.margin),
+            );
         }
         if !(self.max_distance_m > 0.0 && self.max_distance_m.is_finite()) {
             return bad(
                 "max_distance_m",
-                format!("expected a finite distance > 0 m, found {}", self.max_distance_m),
+                format!(
+                    "expected a finite distance > 0 m, found {}",
+                    self.max_distance_m
+                ),
             );
         }
         if !(self.depth_tolerance_m >= 0.0 && self.depth_tolerance_m.is_finite()) {
             return bad(
                 "depth_tolerance_m",
-                format!("expected a finite distance ≥ 0 m, found {}", self.depth_tolerance_m),
+                format!(
+                    "expected a finite distance ≥ 0 m, found {}",
+                    self.depth_tolerance_m
+                ),
             );
         }
         if self.point_half_size_px > 16 {
@@ -127,7 +140,10 @@ pub struct PreviewLayout {
 /// The layout for a body with `bounds` (world, m): the largest scale at
 /// which the body's height and its widths in every view fit the panels
 /// inside the margin, each panel centred on the bounds.
-pub fn preview_layout(bounds: &Aabb, options: &PreviewOptions) -> Result<PreviewLayout, RenderError> {
+pub fn preview_layout(
+    bounds: &Aabb,
+    options: &PreviewOptions,
+) -> Result<PreviewLayout, RenderError> {
     options.validate()?;
     let panel_w = options.width / 3;
     let panel_h = options.height - LABEL_BAND - LEGEND_BAND;
@@ -318,16 +334,19 @@ fn draw_legend(img: &mut RgbImage, has_scan: bool, distances: &[f32], options: &
     let tx = (bar_x0 - 16 - i64::from(text_width(title, 2))).max(2);
     draw_text(img, tx, bar_y0, title, 2, options.ink);
     if has_scan && !distances.is_empty() {
-        let finite: Vec<f32> = distances.iter().copied().filter(|d| d.is_finite()).collect();
+        let finite: Vec<f32> = distances
+            .iter()
+            .copied()
+            .filter(|d| d.is_finite())
+            .collect();
         let mean = finite.iter().map(|&d| f64::from(d)).sum::<f64>() / finite.len().max(1) as f64;
         let stats = format!(
-            "MEAN {:.1} mm P95 {:.1} mm",
+            "MEAN {:.1} P95 {:.1}",
             mean * 1000.0,
             quantile(&finite, 0.95) * 1000.0
         );
-        let sy = bar_y0 + bar_h + 7;
-        let sx = (bar_x0 - 16 - i64::from(text_width(&stats, 1))).max(2);
-        draw_text(img, sx, sy + i64::from(text_height(1)) / 2, &stats, 1, options.ink);
+        // Right of the last tick label ("20" reaches ~12 px past the bar).
+        draw_text(img, unit_x + 20, bar_y0 + bar_h + 7, &stats, 2, options.ink);
     }
 }
 
@@ -346,7 +365,10 @@ pub fn write_preview_png(path: &Path, img: &RgbImage) -> Result<(), RenderError>
     let file = path.display().to_string();
     let mut bytes = Vec::new();
     image::DynamicImage::ImageRgb8(img.clone())
-        .write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
+        .write_to(
+            &mut std::io::Cursor::new(&mut bytes),
+            image::ImageFormat::Png,
+        )
         .map_err(|source| RenderError::Encode {
             file: file.clone(),
             source,
