@@ -219,9 +219,10 @@ fn the_body_glb_reads_back_with_its_skeleton_and_weights() {
         report.bytes, report.truncated_vertices, report.max_dropped_weight
     );
     assert!(
-        report.max_dropped_weight < 0.2,
-        "four influences drop up to {} of a vertex's weight",
-        report.max_dropped_weight
+        report.max_dropped_weight < 0.125 && report.truncated_vertices == 883,
+        "four influences drop up to {} of a vertex's weight on {} vertices (docs/outputs.md: 0.1238, 883)",
+        report.max_dropped_weight,
+        report.truncated_vertices
     );
     assert_eq!(report.normals_replaced, 0);
 }
