@@ -235,8 +235,9 @@ const NHANES_REACH_M: GirthRef = GirthRef {
 /// (waist, buttock) in mm of the heaviest female body: muscle 0, weight 1,
 /// age 25, stature 1.60 m, no details (the cut of [`NHANES_REACH_F`]).
 const HEAVIEST_F: (f64, f64) = (1168.0, 1195.0);
-/// The same for a man of 1.74 m (the cut of [`NHANES_REACH_M`]).
-const HEAVIEST_M: (f64, f64) = (1290.0, 1283.0);
+/// The same for a man of 1.74 m (the cut of [`NHANES_REACH_M`], taken with v1's 1283 mm
+/// buttock girth; v2's skin hip-joint proxy gives 1279.9 mm, docs/measurements.md).
+const HEAVIEST_M: (f64, f64) = (1290.0, 1280.0);
 
 #[test]
 fn heaviest_bodies_set_the_reach_of_the_reference() {

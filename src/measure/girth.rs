@@ -19,7 +19,8 @@
 //!   protrusion peaks 1-2 cm above the hip joint centres.)
 //!
 //! The torso loop of a slice is the closed loop around the point above the
-//! pelvis joint (the `joint-pelvis` cube's x and z at the slice height,
+//! torso: x and z halfway between the omphalion and the lower-back midline
+//! vertex (`landmarks::WAIST_BACK`; version 1 used the `joint-pelvis` cube),
 //! [`super::slice::loop_around`]), so hands and arms cut by the same plane
 //! are separate loops and left out. The girth is the loop's convex-hull
 //! perimeter (a tape bridges the concavities: the spine groove, the
@@ -28,6 +29,8 @@
 //! Units: metres; the mesh's frame, +Y up, facing +Z (the template's).
 
 use super::MeasureError;
+use super::body::BodyMesh;
+use super::landmarks;
 use super::slice::{Plane, SliceLoop, hull_perimeter, loop_around, slice_mesh};
 use crate::body::template::Template;
 use crate::geom::TriMesh;
@@ -75,50 +78,9 @@ fn check(template: &Template, full: &[Vec3], what: &'static str) -> Result<(), M
     Ok(())
 }
 
-/// Mean of a template group's vertices on `full`.
-fn group_mean(
-    template: &Template,
-    full: &[Vec3],
-    group: &str,
-    what: &'static str,
-) -> Result<DVec3, MeasureError> {
-    let v = template
-        .group_vertices(group)
-        .filter(|v| !v.is_empty())
-        .ok_or_else(|| MeasureError::Template {
-            what,
-            message: format!("the template has no (non-empty) group `{group}`"),
-        })?;
-    let sum: DVec3 = v
-        .iter()
-        .filter_map(|&i| full.get(i as usize))
-        .map(|p| p.as_dvec3())
-        .sum();
-    Ok(sum / v.len() as f64)
-}
-
-fn landmark(
-    template: &Template,
-    full: &[Vec3],
-    full_index: u32,
-    what: &'static str,
-) -> Result<DVec3, MeasureError> {
-    template
-        .full_to_body()
-        .get(full_index as usize)
-        .copied()
-        .flatten()
-        .and_then(|_| full.get(full_index as usize))
-        .map(|p| p.as_dvec3())
-        .ok_or_else(|| MeasureError::Template {
-            what,
-            message: format!("landmark vertex {full_index} is not a skin vertex of the template"),
-        })
-}
-
 /// The torso loop of the horizontal slice of `skin` at `height` (module
 /// docs), with its girth.
-fn torso_girth(
+pub(crate) fn torso_girth(
     skin: &TriMesh,
     height: f64,
     pelvis: DVec3,
@@ -166,41 +128,85 @@ fn skin_mesh(
 }
 
 /// Waist circumference (omphalion) of a rest-pose body (module docs);
-/// `full` = the shaped full-mesh positions (m).
+/// `full` = the shaped full-mesh positions (m). The same as
+/// [`waist_girth_of_body`] on the template's skin of `full`.
 pub fn waist_girth(template: &Template, full: &[Vec3]) -> Result<Girth, MeasureError> {
     const WHAT: &str = "waist circumference (omphalion)";
     let skin = skin_mesh(template, full, WHAT)?;
-    let navel = landmark(template, full, OMPHALION_VERTEX, WHAT)?;
-    let pelvis = group_mean(template, full, "joint-pelvis", WHAT)?;
-    torso_girth(&skin, navel.y, pelvis, WHAT)
+    waist_girth_of_body(&skin)
 }
 
 /// Buttock circumference of a rest-pose body (module docs); `full` = the
-/// shaped full-mesh positions (m).
+/// shaped full-mesh positions (m). The same as [`buttock_girth_of_body`]
+/// on the template's skin of `full`.
 pub fn buttock_girth(template: &Template, full: &[Vec3]) -> Result<Girth, MeasureError> {
     const WHAT: &str = "buttock circumference";
     let skin = skin_mesh(template, full, WHAT)?;
-    let crotch = landmark(template, full, CROTCH_VERTEX, WHAT)?;
-    let hips = 0.5
-        * (group_mean(template, full, "joint-l-upper-leg", WHAT)?
-            + group_mean(template, full, "joint-r-upper-leg", WHAT)?);
-    let pelvis = group_mean(template, full, "joint-pelvis", WHAT)?;
-    let navel = landmark(template, full, OMPHALION_VERTEX, WHAT)?;
-    let (lo, hi) = buttock_search_range(crotch.y, hips.y, navel.y);
+    buttock_girth_of_body(&skin)
+}
+
+/// The point inside the torso at height `y` that picks the torso loop: x
+/// and z halfway between the omphalion and the lower-back midline vertex
+/// ([`landmarks::WAIST_BACK`]).
+pub(crate) fn torso_centre(body: &BodyMesh<'_>, what: &'static str) -> Result<DVec3, MeasureError> {
+    let front = body.vertex(OMPHALION_VERTEX, what)?;
+    let back = body.vertex(landmarks::WAIST_BACK, what)?;
+    Ok(0.5 * (front + back))
+}
+
+/// The torso girth of `body` in the horizontal plane at `height` (m).
+pub(crate) fn torso_girth_at(
+    body: &BodyMesh<'_>,
+    height: f64,
+    what: &'static str,
+) -> Result<Girth, MeasureError> {
+    let centre = torso_centre(body, what)?;
+    torso_girth(body.mesh, height, centre, what)
+}
+
+/// Waist circumference (omphalion) of a rest-pose body mesh of the
+/// template's topology (body vertices only, `landmarks::BODY_VERTEX_COUNT`;
+/// m, +Y up, facing +Z): no assets needed.
+pub fn waist_girth_of_body(mesh: &TriMesh) -> Result<Girth, MeasureError> {
+    const WHAT: &str = "waist circumference (omphalion)";
+    let body = BodyMesh::new(mesh, WHAT)?;
+    let navel = body.vertex(OMPHALION_VERTEX, WHAT)?;
+    torso_girth_at(&body, navel.y, WHAT)
+}
+
+/// The height (m) of the hip joints on a body mesh: the mean height of the
+/// left and right [`landmarks::HIP`] proxies (each the midpoint of the
+/// front and back skin vertices straight in front of / behind the joint).
+pub fn hip_joint_height(body: &BodyMesh<'_>, what: &'static str) -> Result<f64, MeasureError> {
+    let r = body.proxy(landmarks::HIP[0], what)?;
+    let l = body.proxy(landmarks::HIP[1], what)?;
+    Ok(0.5 * (r.y + l.y))
+}
+
+/// Buttock circumference of a rest-pose body mesh of the template's
+/// topology (as [`waist_girth_of_body`]): no assets needed.
+pub fn buttock_girth_of_body(mesh: &TriMesh) -> Result<Girth, MeasureError> {
+    const WHAT: &str = "buttock circumference";
+    let body = BodyMesh::new(mesh, WHAT)?;
+    let crotch = body.vertex(CROTCH_VERTEX, WHAT)?;
+    let hips_y = hip_joint_height(&body, WHAT)?;
+    let navel = body.vertex(OMPHALION_VERTEX, WHAT)?;
+    let (lo, hi) = buttock_search_range(crotch.y, hips_y, navel.y);
     if hi <= lo {
         return Err(MeasureError::Template {
             what: WHAT,
             message: format!(
                 "the hip joints (y = {:.4} m) and the navel (y = {:.4} m) are not above the crotch (y = {:.4} m) + {HIP_SEARCH_ABOVE_CROTCH} m",
-                hips.y, navel.y, crotch.y
+                hips_y, navel.y, crotch.y
             ),
         });
     }
+    let centre = torso_centre(&body, WHAT)?;
     let steps = ((hi - lo) / HIP_SEARCH_STEP).ceil() as usize;
     let mut best: Option<(f64, Girth)> = None;
     for s in 0..=steps {
         let y = (lo + s as f64 * HIP_SEARCH_STEP).min(hi);
-        let g = torso_girth(&skin, y, pelvis, WHAT)?;
+        let g = torso_girth(body.mesh, y, centre, WHAT)?;
         let back = g
             .torso
             .points

@@ -9,8 +9,13 @@
 //!
 //! Units: metres; positions in the mesh's own frame (+Y up for girths).
 
+pub mod body;
 pub mod girth;
+pub mod landmarks;
+pub mod length;
 pub mod slice;
+
+pub use body::{Kind, Measurement, Measurements, measure_body};
 
 /// Errors of the measurements: a degenerate plane, a mesh with bad
 /// indices, a slice that finds no body where the definition needs one.
