@@ -180,3 +180,31 @@ fn bad_meshes_are_errors_naming_the_field() {
     .to_string();
     assert!(msg.contains("neck girth"), "{msg}");
 }
+
+/// The fixture people (src/synth/fixtures.rs) in the canonical pose: the
+/// figures of docs/measurements.md; each within the adult ranges.
+#[test]
+fn fixture_people_figures() {
+    use scanbooth::synth::fixtures::{FIXTURE_POPULATION_SEED, PERSON_FIXTURES};
+    let s = shaper();
+    let opts = PopulationOptions {
+        seed: FIXTURE_POPULATION_SEED,
+        ..Default::default()
+    };
+    let details = population_detail_modifiers(s.detail_names());
+    for (name, _, index) in PERSON_FIXTURES {
+        let p = make_person(s, &opts, index, &details).unwrap();
+        let m = measure_body(&grounded(&p.shape)).unwrap();
+        let row: Vec<String> = m
+            .measurements
+            .iter()
+            .map(|x| format!("{} {:.1}", x.id, x.value_m * 1e3))
+            .collect();
+        eprintln!("{name}: {}", row.join(", "));
+        assert!(
+            m.measurements
+                .iter()
+                .all(|x| x.value_m > 0.1 && x.value_m < 2.1)
+        );
+    }
+}
