@@ -11,6 +11,7 @@ mod calib;
 mod capture;
 mod info;
 mod merge;
+mod model;
 mod register;
 mod synth;
 
@@ -129,6 +130,60 @@ enum Command {
     Synth {
         #[command(subcommand)]
         command: SynthCommand,
+    },
+    /// Statistical body models: build one from registered meshes, show a
+    /// model file, synthesise a body.
+    Model {
+        #[command(subcommand)]
+        command: ModelCommand,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum ModelCommand {
+    /// Build a model from a folder of template-topology meshes (*.ply, *.obj:
+    /// `scanbooth register --batch` or `scanbooth synth population` output;
+    /// *.canonical.ply are skipped).
+    Build {
+        /// The folder of meshes.
+        dir: PathBuf,
+        /// The encoding: local, global, vertex or scape.
+        #[arg(long, default_value = "local")]
+        encoding: String,
+        /// The model file to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// Components to keep (default: enough for 95 % of the variance).
+        #[arg(long)]
+        components: Option<usize>,
+        /// Print the model's summary as JSON on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Show a model file: encoding, components, variance explained, sizes, metadata.
+    Info {
+        /// The model file.
+        model: PathBuf,
+        /// Machine-readable JSON on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Synthesise a body from shape coefficients (standard deviations) in a pose.
+    Sample {
+        /// The model file.
+        model: PathBuf,
+        /// Shape coefficients β1,β2,… in standard deviations (missing = 0).
+        #[arg(long, allow_hyphen_values = true)]
+        coeffs: Option<String>,
+        /// `canonical` or a pose file (JSON, docs/cli.md).
+        #[arg(long, default_value = "canonical")]
+        pose: String,
+        /// Output mesh (.ply or .obj).
+        #[arg(long)]
+        out: PathBuf,
+        /// Print a JSON summary on stdout.
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -324,6 +379,23 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
                 exact,
                 out,
             } => synth::session(&rig, body.as_deref(), seed, person, shots, exact, &out),
+        },
+        Command::Model { command } => match command {
+            ModelCommand::Build {
+                dir,
+                encoding,
+                out,
+                components,
+                json,
+            } => model::build(&dir, &encoding, &out, components, json),
+            ModelCommand::Info { model, json } => model::info(&model, json),
+            ModelCommand::Sample {
+                model,
+                coeffs,
+                pose,
+                out,
+                json,
+            } => model::sample(&model, coeffs.as_deref(), &pose, &out, json),
         },
     }
 }

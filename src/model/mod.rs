@@ -13,4 +13,6 @@ pub mod instance;
 pub mod local;
 pub mod pca;
 pub mod scape;
+pub mod statistical;
 pub mod vertex;
+pub use statistical::Model;

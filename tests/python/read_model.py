@@ -2,6 +2,10 @@
 
 Usage: python3 read_model.py FILE  -> prints JSON {encoding, metadata_keys,
 arrays: {name: {dtype, shape, sum}}} for tests/model_file.rs to compare.
+       python3 read_model.py FILE --model  -> also "model": a statistical
+model's summary (docs/model-format.md, "Statistical model"): components,
+feature dimension, explained variance from the arrays, skin-weight count,
+and the mean body's height for vertex models (tests/model_build.rs).
 """
 import json, struct, sys, zlib
 import numpy as np
@@ -30,9 +34,28 @@ if __name__ == "__main__":
     def total(v):  # None for sums that are not finite (JSON has no NaN)
         s = float(v.astype(np.float64).sum())
         return s if np.isfinite(s) else None
-    print(json.dumps({
+    out = {
         "encoding": header["encoding"],
         "metadata_keys": sorted(header["metadata"]),
         "arrays": {k: {"dtype": str(v.dtype), "shape": list(v.shape),
                        "sum": total(v)} for k, v in arrays.items()},
-    }))
+    }
+    if "--model" in sys.argv[2:]:
+        mean = arrays["pca_mean"]
+        comps = arrays["pca_components"]
+        var = arrays["pca_variances"]
+        if comps.shape != (len(var), len(mean)):
+            raise ValueError(f"{sys.argv[1]}: pca_components shape {comps.shape}")
+        summary = {
+            "components": int(len(var)),
+            "feature_dim": int(len(mean)),
+            "explained_variance": float(var.sum() / arrays["pca_total_variance"]),
+            "skin_weights": int(len(arrays["skin_weight_value"])) if "skin_weight_value" in arrays else 0,
+            "vertices": int(arrays["template_positions"].shape[0]),
+            "triangles": int(arrays["template_triangles"].shape[0]),
+        }
+        if header["encoding"] == "vertex":
+            body = mean.reshape(-1, 3)
+            summary["mean_height_m"] = float(body[:, 1].max() - body[:, 1].min())
+        out["model"] = summary
+    print(json.dumps(out))

@@ -1,0 +1,224 @@
+//! Regenerates the committed default model `models/default.sbmodel` with the
+//! project's own pipeline (models/README.md has the figures of the last run):
+//!
+//! 1. `--count` synthetic adults (default 100) of population seed `--seed`
+//!    (default 20_270_101, disjoint from the fixtures' 20_261_213 and the
+//!    regressors' 1 and 5), posed in their relaxed pose by the 163-bone
+//!    ground-truth rig with DQS (`synth::people`);
+//! 2. a synthetic scan of each: 50,000 points sampled uniformly on the posed
+//!    skin with 1.5 mm Gaussian noise and the triangles' normals
+//!    (`register::larap::eval::sample_surface`, seed = person index) — not the
+//!    booth's simulated session (six depth renders + merge), which costs
+//!    several seconds more per person on this machine;
+//! 3. every scan registered with LARAP (`register_batch`, articulated start,
+//!    `registration_options()`), per-vertex error against the ground truth;
+//! 4. `Model::build` with the local encoding (offsets carried), the component
+//!    count chosen as the largest that keeps the file ≤ 9.5 MB (`--components`
+//!    overrides), written atomically to `--out` (default
+//!    `models/default.sbmodel`).
+//!
+//! ```text
+//! cargo run --release --example make_default_model -- [--count N] [--seed S]
+//!     [--components M] [--work DIR] [--out FILE]
+//! ```
+//!
+//! Needs the MakeHuman cache (`fixtures/makehuman/fetch`). Prints the figures
+//! as JSON on stdout (also written to `WORK/report.json`).
+use glam::Vec3;
+use rayon::prelude::*;
+use scanbooth::body::assets::Assets;
+use scanbooth::body::population::PopulationOptions;
+use scanbooth::io::ply::{PlyEncoding, read_ply, write_cloud_ply};
+use scanbooth::model::encoding::PoseTarget;
+use scanbooth::model::statistical::{
+    BuildOptions, EncodingKind, Model, ModelEncoder, utc_date_today,
+};
+use scanbooth::register::larap::batch::{
+    BodyRegistrar, StartMethod, folder_jobs, register_batch, registration_options,
+};
+use scanbooth::register::larap::eval::{sample_surface, vertex_errors};
+use scanbooth::synth::people::PeopleGenerator;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Largest default model file (bytes): the issue's 10 MB with a margin.
+const SIZE_BUDGET: usize = 9_500_000;
+
+fn arg<T: std::str::FromStr>(args: &[String], name: &str) -> Result<Option<T>, String> {
+    match args.iter().position(|a| a == name) {
+        None => Ok(None),
+        Some(k) => args
+            .get(k + 1)
+            .ok_or(format!("{name} needs a value"))?
+            .replace('_', "")
+            .parse()
+            .map(Some)
+            .map_err(|_| format!("{name}: not a valid value")),
+    }
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let count: usize = arg(&args, "--count")?.unwrap_or(100);
+    let seed: u64 = arg(&args, "--seed")?.unwrap_or(20_270_101);
+    let components: Option<usize> = arg(&args, "--components")?;
+    let work: PathBuf =
+        arg(&args, "--work")?.unwrap_or_else(|| PathBuf::from("target/default-model"));
+    let out: PathBuf =
+        arg(&args, "--out")?.unwrap_or_else(|| PathBuf::from("models/default.sbmodel"));
+    if seed == 20_261_213 {
+        return Err("seed 20_261_213 is the fixtures' population: the test bodies must not be in the training set".into());
+    }
+    let t_all = Instant::now();
+    let assets = Assets::locate()?;
+    let scans = work.join("scans");
+    let registered = work.join("registered");
+    for d in [&scans, &registered] {
+        std::fs::create_dir_all(d)?;
+    }
+
+    // 1-2. People and their scans.
+    let t = Instant::now();
+    let people = PeopleGenerator::new(
+        &assets,
+        PopulationOptions {
+            seed,
+            ..Default::default()
+        },
+    )?;
+    let truths: Vec<(Vec<Vec3>, f32)> = (0..count)
+        .into_par_iter()
+        .map(|i| -> Result<(Vec<Vec3>, f32), String> {
+            let p = people.person(i, None).map_err(|e| e.to_string())?;
+            let sample = sample_surface(&p.mesh, 50_000, 0.0015, i as u64);
+            write_cloud_ply(
+                &scans.join(format!("body_{i:04}.ply")),
+                &sample.cloud,
+                PlyEncoding::BinaryLittleEndian,
+            )
+            .map_err(|e| e.to_string())?;
+            Ok((p.mesh.positions, p.person.stature))
+        })
+        .collect::<Result<_, _>>()?;
+    let synth_s = t.elapsed().as_secs_f64();
+    eprintln!("{count} people and scans in {synth_s:.1} s");
+
+    // 3. LARAP registration of every scan.
+    let t = Instant::now();
+    let registrar = BodyRegistrar::from_assets(&assets, registration_options())?;
+    let jobs = folder_jobs(&scans, &registered)?;
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let outcomes = register_batch(&registrar, &jobs, StartMethod::Articulated, &|_| {
+        let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        eprint!("\rregistered {n}/{count}");
+    });
+    eprintln!();
+    let register_s = t.elapsed().as_secs_f64();
+    let mut instances = Vec::with_capacity(count);
+    let mut errors_mm = Vec::with_capacity(count);
+    let mut p95_mm = Vec::with_capacity(count);
+    for (i, o) in outcomes.iter().enumerate() {
+        if let Err(e) = &o.result {
+            return Err(format!("registration of {} failed: {e}", o.job.target.display()).into());
+        }
+        let mesh = read_ply(&o.job.out)?.into_mesh();
+        let e = vertex_errors(&mesh.positions, &truths[i].0);
+        errors_mm.push(e.mean * 1e3);
+        p95_mm.push(e.p95 * 1e3);
+        instances.push(mesh.positions);
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let max = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
+    eprintln!(
+        "registered in {register_s:.1} s: per-vertex error vs truth mean {:.2} mm (worst person {:.2} mm), p95 mean {:.2} mm",
+        mean(&errors_mm),
+        max(&errors_mm),
+        mean(&p95_mm)
+    );
+
+    // 4. The model.
+    let t = Instant::now();
+    let encoder = ModelEncoder::from_assets(&assets, EncodingKind::Local)?;
+    let encoder_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let options = BuildOptions {
+        components: Some(components.unwrap_or(count - 1)),
+        seed,
+        source: format!(
+            "{count} synthetic adults of population seed {seed} (ground truth: MakeHuman default rig, DQS), \
+             scanned as 50k noisy surface samples (1.5 mm), registered with LARAP (articulated start)"
+        ),
+        build_date: Some(utc_date_today()),
+        progress: Some(Arc::new(|p| {
+            if p.stage == "encode" && p.done % 20 == 0 {
+                eprintln!("encode {}/{}", p.done, p.total);
+            }
+        })),
+        ..BuildOptions::default()
+    };
+    let full = Model::build(&instances, encoder, &options)?;
+    let build_s = t.elapsed().as_secs_f64();
+    let ratios = full.pca().explained_variance_ratio();
+    let cumulative: Vec<f64> = ratios
+        .iter()
+        .scan(0.0, |s, r| {
+            *s += r;
+            Some(*s)
+        })
+        .collect();
+    let fixed_bytes = full.to_bytes()?.len() - full.pca().n_components() * full.pca().dim() * 4;
+    let per_component = full.pca().dim() * 4;
+    let fit = (SIZE_BUDGET.saturating_sub(fixed_bytes)) / per_component;
+    let m = components
+        .unwrap_or(fit)
+        .min(full.pca().n_components())
+        .max(1);
+    // Reconstruction cost in each instance's own frames, with m and with all components.
+    let recon = |model: &Model, comps: usize| -> Result<f64, Box<dyn std::error::Error>> {
+        let errs: Vec<f64> = instances
+            .par_iter()
+            .map(|mesh| -> Result<f64, String> {
+                let (beta, pose) = model.project(mesh).map_err(|e| e.to_string())?;
+                let pose = pose.ok_or("the local encoding gives a pose")?;
+                let back = model
+                    .synthesize(&beta[..comps], PoseTarget::Frames(&pose.bone_to_world))
+                    .map_err(|e| e.to_string())?;
+                Ok(vertex_errors(&back.positions, mesh).mean * 1e3)
+            })
+            .collect::<Result<_, _>>()?;
+        Ok(mean(&errs))
+    };
+    let recon_all = recon(&full, full.pca().n_components())?;
+    let recon_m = recon(&full, m)?;
+    let model = full.with_components(m)?;
+    model.write(&out)?;
+    let bytes = std::fs::metadata(&out)?.len();
+    let stature: Vec<f64> = truths.iter().map(|t| f64::from(t.1)).collect();
+    let thresholds: Vec<Option<usize>> = [0.90, 0.95, 0.99]
+        .iter()
+        .map(|t| cumulative.iter().position(|c| c >= t).map(|i| i + 1))
+        .collect();
+    let report = serde_json::json!({
+        "count": count,
+        "population_seed": seed,
+        "out": out.display().to_string(),
+        "file_bytes": bytes,
+        "components": m,
+        "feature_dim": model.pca().dim(),
+        "explained_variance": cumulative.get(m - 1),
+        "components_for_90_95_99_percent": thresholds,
+        "cumulative_variance_first_20": cumulative.iter().take(20).collect::<Vec<_>>(),
+        "reconstruction_own_pose_mm": { "kept_components": recon_m, "all_components": recon_all },
+        "registration_vertex_error_mm": {
+            "mean": mean(&errors_mm), "worst_person_mean": max(&errors_mm), "mean_p95": mean(&p95_mm),
+            "per_person": errors_mm,
+        },
+        "stature_m": { "min": stature.iter().copied().fold(f64::INFINITY, f64::min), "max": max(&stature) },
+        "seconds": { "synth_and_scans": synth_s, "registration": register_s, "encoder_fit": encoder_s, "build": build_s, "total": t_all.elapsed().as_secs_f64() },
+    });
+    let text = serde_json::to_string_pretty(&report)?;
+    std::fs::write(work.join("report.json"), &text)?;
+    println!("{text}");
+    Ok(())
+}
