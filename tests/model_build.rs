@@ -13,7 +13,7 @@ use rand_chacha::ChaCha8Rng;
 use scanbooth::geom::TriMesh;
 use scanbooth::io::ply::{PlyEncoding, read_ply, write_mesh_ply};
 use scanbooth::model::Model;
-use scanbooth::model::encoding::PoseTarget;
+use scanbooth::model::encoding::{PoseTarget, weights_to_triplets};
 use scanbooth::model::file::ModelFileWriter;
 use scanbooth::model::statistical::{BuildOptions, EncodingKind, ModelEncoder};
 use std::path::{Path, PathBuf};
@@ -109,7 +109,8 @@ fn build_write_read_round_trip_is_exact_for_every_encoding() {
         );
         if let (Some((e1, w1)), Some((e2, w2))) = (read.rig(), built.rig()) {
             assert_eq!(e1, e2);
-            assert_eq!(w1, w2);
+            // The stored data (SkinWeights' PartialEq also compares load statistics).
+            assert_eq!(weights_to_triplets(w1), weights_to_triplets(w2));
         } else {
             assert_eq!(kind, EncodingKind::Vertex);
         }

@@ -464,12 +464,28 @@ impl Model {
         }
         let kind = encoder.kind;
         let n = encoder.template.vertex_count();
-        let enc = Encoder::from_parts(
-            encoder.kind,
-            &encoder.template,
-            encoder.rig,
-            encoder.offsets,
-        )?;
+        // Reading renormalises the stored weights: start from weights that
+        // are a fixed point of that (a few rounds; each changes ≤ 1 ulp).
+        let rig = match encoder.rig {
+            Some(mut r) => {
+                for _ in 0..32 {
+                    let trip = weights_to_triplets(&r.weights);
+                    let again = weights_from_triplets(
+                        &trip,
+                        r.weights.vertex_count(),
+                        r.weights.bone_count(),
+                        "weights",
+                    )?;
+                    if weights_to_triplets(&again) == trip {
+                        break;
+                    }
+                    r.weights = again;
+                }
+                Some(r)
+            }
+            None => None,
+        };
+        let enc = Encoder::from_parts(encoder.kind, &encoder.template, rig, encoder.offsets)?;
         for (index, mesh) in instances.iter().enumerate() {
             if mesh.len() != n {
                 return Err(ModelError::Instance {
@@ -566,7 +582,7 @@ impl Model {
         let source = Path::new("built model");
         let mut bytes = raw.to_bytes()?;
         let mut model = Model::from_bytes(bytes.clone(), source)?;
-        for _ in 0..4 {
+        for _ in 0..8 {
             let again = model.to_bytes()?;
             if again == bytes {
                 break;
