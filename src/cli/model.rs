@@ -213,7 +213,7 @@ fn info_json(model: &Model, path: &Path, bytes: u64) -> serde_json::Value {
 
 /// A model read from a file, or the embedded default.
 enum Loaded {
-    File(Model),
+    File(Box<Model>),
     Default(&'static Model),
 }
 
@@ -233,7 +233,7 @@ fn load(path: &Path) -> Result<Loaded, CliError> {
     if path == Path::new("default") && !path.exists() {
         Ok(Loaded::Default(Model::embedded_default()?))
     } else {
-        Ok(Loaded::File(Model::read(path)?))
+        Ok(Loaded::File(Box::new(Model::read(path)?)))
     }
 }
 

@@ -359,7 +359,7 @@ enum Encoder {
     Vertex(VertexEncoding),
     Global(GlobalEncoding),
     Local(LocalEncoding),
-    Scape(ScapeParts),
+    Scape(Box<ScapeParts>),
 }
 
 /// SCAPE with the rig that gives its part rotations.
@@ -1039,14 +1039,14 @@ impl Encoder {
                 let sk0 = r.embedding.embed(&template.positions)?;
                 let template_offsets = r.embedding.offsets_of(&sk0);
                 let template_frames = sk0.bone_to_world;
-                Encoder::Scape(ScapeParts {
+                Encoder::Scape(Box::new(ScapeParts {
                     encoder,
                     template_offsets,
                     embedding: r.embedding,
                     weights: r.weights,
                     template_frames,
                     template_centroid: centroid(&template.positions),
-                })
+                }))
             }
         })
     }
