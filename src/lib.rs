@@ -44,6 +44,7 @@ pub mod model;
 pub mod pipeline;
 pub mod register;
 pub mod render;
+pub mod replay;
 pub mod synth;
 
 pub use error::ErrorClass;

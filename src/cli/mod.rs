@@ -14,6 +14,7 @@ mod info;
 mod merge;
 mod model;
 mod register;
+mod replay;
 mod session;
 mod synth;
 
@@ -96,6 +97,40 @@ enum Command {
         #[arg(long)]
         fixed: Option<u16>,
         /// Print the report as JSON on stdout instead of the summary.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The booth's main job: merge a recorded shot, fit the body model, and
+    /// write the fitted body (PLY, OBJ, GLB), fit.json, measurements
+    /// (JSON, CSV, mm) and preview.png into --out.
+    Replay {
+        /// Session folder.
+        session: PathBuf,
+        /// Output folder (created owner-only; files in it are replaced).
+        #[arg(long)]
+        out: PathBuf,
+        /// Which shot.
+        #[arg(long, default_value_t = 0)]
+        shot: usize,
+        /// Model file (`default`: the embedded default model).
+        #[arg(long, default_value = "default")]
+        model: PathBuf,
+        /// Print fit.json on stdout instead of the summary.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Fit the body model to a merged cloud from elsewhere (PLY with
+    /// normals, booth world, metres, +Y up) and write the same outputs as replay.
+    Fit {
+        /// The cloud (.ply, with normals).
+        cloud: PathBuf,
+        /// Output folder (created owner-only; files in it are replaced).
+        #[arg(long)]
+        out: PathBuf,
+        /// Model file (`default`: the embedded default model).
+        #[arg(long, default_value = "default")]
+        model: PathBuf,
+        /// Print fit.json on stdout instead of the summary.
         #[arg(long)]
         json: bool,
     },
@@ -406,6 +441,19 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
             })
         }
         Command::Session { command } => session::run(command),
+        Command::Replay {
+            session,
+            out,
+            shot,
+            model,
+            json,
+        } => replay::replay(&session, &out, shot, &model, json),
+        Command::Fit {
+            cloud,
+            out,
+            model,
+            json,
+        } => replay::fit(&cloud, &out, &model, json),
         Command::Eval {
             what,
             data,

@@ -212,7 +212,7 @@ fn info_json(model: &Model, path: &Path, bytes: u64) -> serde_json::Value {
 }
 
 /// A model read from a file, or the embedded default.
-enum Loaded {
+pub(super) enum Loaded {
     File(Box<Model>),
     Default(&'static Model),
 }
@@ -229,7 +229,7 @@ impl std::ops::Deref for Loaded {
 
 /// `MODEL`: a model file, or `default` (when no such file exists) for the
 /// embedded default model.
-fn load(path: &Path) -> Result<Loaded, CliError> {
+pub(super) fn load(path: &Path) -> Result<Loaded, CliError> {
     if path == Path::new("default") && !path.exists() {
         Ok(Loaded::Default(Model::embedded_default()?))
     } else {

@@ -1,0 +1,86 @@
+//! `scanbooth replay SESSION --out DIR` and `scanbooth fit CLOUD.ply --out
+//! DIR`: the booth's main job, and the operator summary on the terminal.
+
+use super::CliError;
+use scanbooth::io::ply::read_ply;
+use scanbooth::replay::{BodyReport, ReplayOptions, fit_to_outputs, replay_session};
+use std::path::Path;
+use std::process::ExitCode;
+
+/// The model named by `--model` (a file, or `default`: the embedded one).
+fn model(path: &Path) -> Result<super::model::Loaded, CliError> {
+    super::model::load(path)
+}
+
+/// `scanbooth replay`.
+pub fn replay(
+    session: &Path,
+    out: &Path,
+    shot: usize,
+    model_file: &Path,
+    json: bool,
+) -> Result<ExitCode, CliError> {
+    let model = model(model_file)?;
+    eprintln!(
+        "replay: shot {shot} of {} → {} …",
+        session.display(),
+        out.display()
+    );
+    let options = ReplayOptions {
+        shot,
+        ..ReplayOptions::default()
+    };
+    let report = replay_session(session, &model, out, &options)?;
+    finish(&report, out, json)
+}
+
+/// `scanbooth fit`.
+pub fn fit(cloud: &Path, out: &Path, model_file: &Path, json: bool) -> Result<ExitCode, CliError> {
+    let model = model(model_file)?;
+    let data = read_ply(cloud)?;
+    let source = serde_json::json!({ "cloud": cloud.display().to_string() });
+    let report = fit_to_outputs(&model, &data.cloud, out, &ReplayOptions::default(), source)?;
+    finish(&report, out, json)
+}
+
+fn finish(report: &BodyReport, out: &Path, json: bool) -> Result<ExitCode, CliError> {
+    if json {
+        let text = std::fs::read_to_string(out.join("fit.json")).map_err(|e| CliError {
+            error: anyhow::anyhow!("{}: {e}", out.join("fit.json").display()),
+            class: scanbooth::ErrorClass::Runtime,
+        })?;
+        println!("{text}");
+    } else {
+        print_summary(report, out);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn print_summary(report: &BodyReport, out: &Path) {
+    let r = &report.fit.residuals;
+    println!(
+        "measurements (canonical pose, mm; docs/measurements.md v{})",
+        report.measurements.definitions_version
+    );
+    for m in &report.measurements.measurements {
+        println!("  {:<28} {:>8.1}", m.name, m.value_m * 1e3);
+    }
+    println!(
+        "fit: scan → body mean {:.1} mm, p95 {:.1} mm, {:.0} % within {:.0} mm; facing {:.0}°; {:?}",
+        r.scan_to_model_mean * 1e3,
+        r.scan_to_model_p95 * 1e3,
+        100.0 * r.inlier_fraction,
+        r.inlier_threshold * 1e3,
+        report.fit.facing_deg,
+        report.fit.termination
+    );
+    let t = &report.timings;
+    println!(
+        "time: merge {:.0} ms, fit {:.0} ms, measurements {:.0} ms, outputs {:.0} ms, total {:.0} ms",
+        t.merge_ms, t.fit_ms, t.measure_ms, t.outputs_ms, t.total_ms
+    );
+    for w in &report.warnings {
+        println!("warning: {w}");
+    }
+    println!("outputs in {}: {} files", out.display(), report.files.len());
+}

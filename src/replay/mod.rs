@@ -1,0 +1,514 @@
+//! The booth's main job end to end (issue 7): a recorded session (or a
+//! merged cloud from elsewhere) → multi-view merge → model fit → body
+//! measurements → the output folder an operator and a customer use.
+//!
+//! ```text
+//! OUT/                       0700 (customer data)
+//!   merged.ply               the merged cloud (world m, normals, camera ids)   [replay only]
+//!   body.ply, body.obj       the fitted body in the scan pose (world m)
+//!   body_canonical.ply/.obj  the fitted body in the canonical pose (measurements are taken here)
+//!   body.glb                 glTF 2.0: canonical body, skeleton, inverse bind matrices, skin weights
+//!   fit.json                 coefficients β (σ), pose, residuals (mm), stages, timings, versions
+//!   measurements.json/.csv   the measurement set (mm), docs/measurements.md
+//!   preview.png              front / side / back of the fit, scan points coloured by distance
+//! ```
+//!
+//! Every file is written atomically (temporary name, fsync, rename). Units:
+//! metres in the library and in the meshes; millimetres in `fit.json`'s
+//! residuals and in the measurement files. Frames: the booth world (+Y up,
+//! floor y = 0), the customer facing +Z nominally.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde_json::{Value, json};
+
+use crate::depth::ProcessOptions;
+use crate::error::{Classify, ErrorClass, classify_io};
+use crate::fit::{FitError, FitModel, FitOptions, FitResult, fit_body};
+use crate::geom::{PointCloud, TriMesh};
+use crate::io::atomic::{create_private_dir, write_atomic};
+use crate::io::gltf::{GltfBone, GltfError, SkinnedMesh, write_skinned_glb};
+use crate::io::obj::{ObjError, encode_obj};
+use crate::io::ply::{PlyEncoding, PlyError, encode_cloud_ply, encode_mesh_ply};
+use crate::io::session::{Session, SessionError};
+use crate::measure::{MeasureError, Measurements, measure_body};
+use crate::model::Model;
+use crate::model::encoding::EncodingError;
+use crate::model::statistical::ModelError;
+use crate::register::{MergeReport, MultiviewOptions, RegisterError, merge_session};
+use crate::render::RenderError;
+use crate::render::preview::{PreviewOptions, render_preview, write_preview_png};
+
+/// Errors of a replay or a fit-to-outputs run; each names what failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    /// The session could not be opened or read.
+    #[error(transparent)]
+    Session(#[from] SessionError),
+    /// Processing or merging the views failed.
+    #[error(transparent)]
+    Merge(#[from] RegisterError),
+    /// The model is not usable (not a local-encoding model, corrupt).
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// The fit failed.
+    #[error(transparent)]
+    Fit(#[from] FitError),
+    /// The skeleton of the fitted body could not be embedded.
+    #[error(transparent)]
+    Encoding(#[from] EncodingError),
+    /// A measurement could not be taken on the fitted body.
+    #[error(transparent)]
+    Measure(#[from] MeasureError),
+    /// Writing the GLB failed.
+    #[error(transparent)]
+    Gltf(#[from] GltfError),
+    /// Rendering the preview failed.
+    #[error(transparent)]
+    Render(#[from] RenderError),
+    /// Encoding a PLY failed.
+    #[error(transparent)]
+    Ply(#[from] PlyError),
+    /// Encoding an OBJ failed.
+    #[error(transparent)]
+    Obj(#[from] ObjError),
+    /// Writing an output file or creating the folder failed.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// The underlying error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// An argument is out of range.
+    #[error("{field}: {reason}")]
+    Argument {
+        /// The option (`shot`, `model`).
+        field: &'static str,
+        /// What was expected.
+        reason: String,
+    },
+}
+
+impl Classify for ReplayError {
+    fn class(&self) -> ErrorClass {
+        match self {
+            ReplayError::Session(e) => e.class(),
+            ReplayError::Merge(e) => e.class(),
+            ReplayError::Model(e) => e.class(),
+            ReplayError::Fit(e) => e.class(),
+            ReplayError::Encoding(e) => e.class(),
+            ReplayError::Measure(e) => e.class(),
+            ReplayError::Gltf(e) => e.class(),
+            ReplayError::Render(e) => e.class(),
+            ReplayError::Ply(e) => e.class(),
+            ReplayError::Obj(e) => e.class(),
+            ReplayError::Io { source, .. } => match classify_io(source) {
+                // An output folder we cannot write is a runtime failure.
+                ErrorClass::BadInput if source.kind() != std::io::ErrorKind::AlreadyExists => {
+                    ErrorClass::Runtime
+                }
+                c => c,
+            },
+            ReplayError::Argument { .. } => ErrorClass::BadInput,
+        }
+    }
+}
+
+/// Settings of a replay (default: shot 0, the rig's first camera fixed,
+/// every stage's defaults).
+#[derive(Debug, Clone, Default)]
+pub struct ReplayOptions {
+    /// Which shot of the session.
+    pub shot: usize,
+    /// The camera held still by the merge (default: the rig's first).
+    pub fixed: Option<u16>,
+    /// Depth processing.
+    pub process: ProcessOptions,
+    /// Multi-view merge.
+    pub merge: MultiviewOptions,
+    /// The fit.
+    pub fit: FitOptions,
+    /// The preview image.
+    pub preview: PreviewOptions,
+}
+
+
+/// Wall-clock time of each stage (ms).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct Timings {
+    /// Reading the session and merging the views (0 for a given cloud).
+    pub merge_ms: f64,
+    /// The model fit.
+    pub fit_ms: f64,
+    /// The measurements.
+    pub measure_ms: f64,
+    /// Writing every output file (preview and GLB included).
+    pub outputs_ms: f64,
+    /// Everything.
+    pub total_ms: f64,
+}
+
+/// What a run produced.
+#[derive(Debug, Clone)]
+pub struct BodyReport {
+    /// The fit (meshes, β, pose, residuals, stages).
+    pub fit: FitResult,
+    /// The measurements on the canonical body.
+    pub measurements: Measurements,
+    /// The merge report (replay only).
+    pub merge: Option<MergeReport>,
+    /// Files written, in order.
+    pub files: Vec<PathBuf>,
+    /// Per-stage timings.
+    pub timings: Timings,
+    /// What the operator should look at (empty when all is well).
+    pub warnings: Vec<String>,
+}
+
+/// The model view the fit needs; errors unless `model` is a local-encoding
+/// model.
+pub fn fit_model(model: &Model) -> Result<FitModel<'_>, ReplayError> {
+    let encoding = model.local().ok_or_else(|| ReplayError::Argument {
+        field: "model",
+        reason: format!(
+            "the fit needs a local-encoding model, this one is `{}`",
+            model.kind().name()
+        ),
+    })?;
+    Ok(FitModel {
+        encoding,
+        pca: model.pca(),
+        triangles: model.triangles(),
+    })
+}
+
+/// Fits `model` to `cloud` (world m, with normals) and writes the outputs
+/// into `out` (module docs). `source` describes the input in `fit.json`.
+pub fn fit_to_outputs(
+    model: &Model,
+    cloud: &PointCloud,
+    out: &Path,
+    options: &ReplayOptions,
+    source: Value,
+) -> Result<BodyReport, ReplayError> {
+    run(
+        model,
+        cloud,
+        out,
+        options,
+        source,
+        None,
+        Instant::now(),
+        0.0,
+    )
+}
+
+/// Replays shot `options.shot` of the session in `session_dir`: merge, fit,
+/// measurements and every output (module docs) into `out`.
+pub fn replay_session(
+    session_dir: &Path,
+    model: &Model,
+    out: &Path,
+    options: &ReplayOptions,
+) -> Result<BodyReport, ReplayError> {
+    let started = Instant::now();
+    // The model first: a wrong model is reported before minutes of work.
+    fit_model(model)?;
+    let session = Session::open(session_dir)?;
+    if options.shot >= session.shot_count() {
+        return Err(ReplayError::Argument {
+            field: "shot",
+            reason: format!(
+                "{}: shot {}: the session has {} shot(s)",
+                session_dir.display(),
+                options.shot,
+                session.shot_count()
+            ),
+        });
+    }
+    let rig = &session.manifest().rig;
+    let fixed = options
+        .fixed
+        .unwrap_or_else(|| rig.cameras.first().map_or(0, |c| c.id));
+    let merged = merge_session(
+        &session,
+        options.shot,
+        &options.process,
+        &options.merge,
+        fixed,
+    )?;
+    let merge_ms = ms(started);
+    let source = json!({
+        "session": session_dir.display().to_string(),
+        "session_id": session.manifest().id,
+        "shot": options.shot,
+        "fixed_camera": fixed,
+        "merged_points": merged.cloud.positions.len(),
+    });
+    ensure_out(out)?;
+    let merged_file = out.join("merged.ply");
+    write_file(
+        &merged_file,
+        &encode_cloud_ply(&merged.cloud, PlyEncoding::BinaryLittleEndian)?,
+    )?;
+    let mut report = run(
+        model,
+        &merged.cloud,
+        out,
+        options,
+        source,
+        Some(merged.report),
+        started,
+        merge_ms,
+    )?;
+    report.files.insert(0, merged_file);
+    Ok(report)
+}
+
+fn ms(since: Instant) -> f64 {
+    since.elapsed().as_secs_f64() * 1e3
+}
+
+fn ensure_out(out: &Path) -> Result<(), ReplayError> {
+    if out.is_dir() {
+        return Ok(());
+    }
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty())
+        && !parent.is_dir()
+    {
+        std::fs::create_dir_all(parent).map_err(|source| ReplayError::Io {
+            path: parent.to_path_buf(),
+            source,
+        })?;
+    }
+    create_private_dir(out).map_err(|source| ReplayError::Io {
+        path: out.to_path_buf(),
+        source,
+    })
+}
+
+fn write_file(path: &Path, bytes: &[u8]) -> Result<(), ReplayError> {
+    write_atomic(path, bytes).map_err(|source| ReplayError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run(
+    model: &Model,
+    cloud: &PointCloud,
+    out: &Path,
+    options: &ReplayOptions,
+    source: Value,
+    merge: Option<MergeReport>,
+    started: Instant,
+    merge_ms: f64,
+) -> Result<BodyReport, ReplayError> {
+    let fm = fit_model(model)?;
+    let t = Instant::now();
+    let fit = fit_body(&fm, cloud, &options.fit)?;
+    let fit_ms = ms(t);
+    let t = Instant::now();
+    let measurements = measure_body(&fit.canonical_mesh)?;
+    let measure_ms = ms(t);
+    let t = Instant::now();
+    ensure_out(out)?;
+    let mut files = Vec::new();
+    let mut put = |name: &str, bytes: Vec<u8>| -> Result<(), ReplayError> {
+        let path = out.join(name);
+        write_file(&path, &bytes)?;
+        files.push(path);
+        Ok(())
+    };
+    put(
+        "body.ply",
+        encode_mesh_ply(&fit.scan_mesh, PlyEncoding::BinaryLittleEndian)?,
+    )?;
+    put("body.obj", encode_obj(&fit.scan_mesh).into_bytes())?;
+    put(
+        "body_canonical.ply",
+        encode_mesh_ply(&fit.canonical_mesh, PlyEncoding::BinaryLittleEndian)?,
+    )?;
+    put(
+        "body_canonical.obj",
+        encode_obj(&fit.canonical_mesh).into_bytes(),
+    )?;
+    put("measurements.json", measurements_json(&measurements)?)?;
+    let mut csv = Vec::new();
+    measurements
+        .write_csv(&mut csv)
+        .map_err(|source| ReplayError::Io {
+            path: out.join("measurements.csv"),
+            source,
+        })?;
+    put("measurements.csv", csv)?;
+    let glb = out.join("body.glb");
+    write_skinned_glb(&glb, &skinned_canonical(model, &fit.canonical_mesh)?)?;
+    files.push(glb);
+    let preview = out.join("preview.png");
+    let image = render_preview(&fit.scan_mesh, Some(cloud), &options.preview)?;
+    write_preview_png(&preview, &image)?;
+    files.push(preview);
+    let warnings = warnings(&fit, merge.as_ref());
+    let mut timings = Timings {
+        merge_ms,
+        fit_ms,
+        measure_ms,
+        outputs_ms: ms(t),
+        total_ms: 0.0,
+    };
+    timings.total_ms = ms(started);
+    let fit_json = fit_json(model, &fit, &source, &timings, &warnings);
+    let path = out.join("fit.json");
+    let text = serde_json::to_vec_pretty(&fit_json).map_err(|e| ReplayError::Io {
+        path: path.clone(),
+        source: std::io::Error::other(e),
+    })?;
+    write_file(&path, &text)?;
+    files.push(path);
+    Ok(BodyReport {
+        fit,
+        measurements,
+        merge,
+        files,
+        timings,
+        warnings,
+    })
+}
+
+/// The canonical body as a skinned mesh: its own instance skeleton (bone
+/// frames embedded in the mesh) as the bind pose, the model's skin weights.
+fn skinned_canonical(model: &Model, canonical: &TriMesh) -> Result<SkinnedMesh, ReplayError> {
+    let (embedding, weights) = model.rig().ok_or_else(|| ReplayError::Argument {
+        field: "model",
+        reason: "the model carries no skeleton".into(),
+    })?;
+    let skeleton = embedding.embed(&canonical.positions)?;
+    let bones = embedding
+        .bone_names
+        .iter()
+        .zip(&embedding.parents)
+        .zip(&skeleton.bone_to_world)
+        .map(|((name, parent), frame)| GltfBone {
+            name: name.clone(),
+            parent: parent.map(|p| p as usize),
+            bone_to_world: *frame,
+        })
+        .collect();
+    Ok(SkinnedMesh::new(canonical, bones, weights)?)
+}
+
+fn measurements_json(m: &Measurements) -> Result<Vec<u8>, ReplayError> {
+    let rows: Vec<Value> = m
+        .measurements
+        .iter()
+        .map(|x| {
+            json!({
+                "id": x.id,
+                "name": x.name,
+                "iso_8559_1": x.iso_8559_1,
+                "kind": x.kind,
+                "value_mm": round1(x.value_m * 1e3),
+                "max_allowable_error_mm": round1(x.max_allowable_error_m * 1e3),
+            })
+        })
+        .collect();
+    let v = json!({
+        "definitions_version": m.definitions_version,
+        "units": "mm",
+        "pose": "canonical",
+        "measurements": rows,
+    });
+    serde_json::to_vec_pretty(&v).map_err(|e| ReplayError::Io {
+        path: PathBuf::from("measurements.json"),
+        source: std::io::Error::other(e),
+    })
+}
+
+fn round1(x: f64) -> f64 {
+    (x * 10.0).round() / 10.0
+}
+
+/// Thresholds of the operator warnings: fewer than this fraction of the
+/// scan within the inlier distance of the fit.
+pub const WARN_INLIER_FRACTION: f64 = 0.85;
+/// 95th percentile of model → scan distance above this (m): part of the
+/// body has no data or the fit missed it.
+pub const WARN_MODEL_TO_SCAN_P95: f64 = 0.025;
+
+fn warnings(fit: &FitResult, merge: Option<&MergeReport>) -> Vec<String> {
+    let mut w = Vec::new();
+    let r = &fit.residuals;
+    if r.inlier_fraction < WARN_INLIER_FRACTION {
+        w.push(format!(
+            "only {:.0} % of the scan lies within {:.0} mm of the fitted body: check the capture (arms, loose clothing, a second person)",
+            100.0 * r.inlier_fraction,
+            1e3 * r.inlier_threshold
+        ));
+    }
+    if r.model_to_scan_p95 > WARN_MODEL_TO_SCAN_P95 {
+        w.push(format!(
+            "5 % of the body is more than {:.0} mm from any scan point: a region was not seen (a camera blocked or missing?)",
+            1e3 * r.model_to_scan_p95
+        ));
+    }
+    if let Some(m) = merge
+        && m.cameras.len() < 6
+    {
+        w.push(format!(
+            "only {} camera(s) merged: the body is seen from fewer sides than the booth has",
+            m.cameras.len()
+        ));
+    }
+    w
+}
+
+fn fit_json(
+    model: &Model,
+    fit: &FitResult,
+    source: &Value,
+    timings: &Timings,
+    warnings: &[String],
+) -> Value {
+    let r = &fit.residuals;
+    let meta = model.metadata();
+    json!({
+        "format": "scanbooth-fit",
+        "format_version": 1,
+        "software_version": env!("CARGO_PKG_VERSION"),
+        "model": {
+            "encoding": model.kind().name(),
+            "instances": meta.instances,
+            "components": model.pca().n_components(),
+            "build_date": meta.build_date,
+            "source": meta.source,
+        },
+        "input": source,
+        "facing_deg": fit.facing_deg,
+        "beta_std": fit.beta,
+        "pose": {
+            "root_head_m": [fit.pose.root_head.x, fit.pose.root_head.y, fit.pose.root_head.z],
+            "local_rotations_xyzw": fit.pose.local_rotations.iter()
+                .map(|q| [q.x, q.y, q.z, q.w]).collect::<Vec<_>>(),
+        },
+        "residuals_mm": {
+            "scan_points": r.scan_points,
+            "scan_to_model_mean": 1e3 * r.scan_to_model_mean,
+            "scan_to_model_median": 1e3 * r.scan_to_model_median,
+            "scan_to_model_p95": 1e3 * r.scan_to_model_p95,
+            "inlier_fraction": r.inlier_fraction,
+            "inlier_threshold": 1e3 * r.inlier_threshold,
+            "model_to_scan_mean": 1e3 * r.model_to_scan_mean,
+            "model_to_scan_median": 1e3 * r.model_to_scan_median,
+            "model_to_scan_p95": 1e3 * r.model_to_scan_p95,
+        },
+        "stages": fit.stages,
+        "termination": fit.termination,
+        "timings_ms": timings,
+        "warnings": warnings,
+    })
+}

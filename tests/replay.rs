@@ -1,0 +1,167 @@
+//! `scanbooth replay` end to end on the committed demo session with the
+//! embedded default model, and `scanbooth fit` on the cloud it merged
+//! (issue 7). The accuracy figure asserted here is a guard at what the
+//! pipeline reaches now (18.5 mm mean per-vertex distance to the ground
+//! truth, p95 50 mm); the issue's bar is 6 mm / 15 mm (docs/fit.md says
+//! where the error sits).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use scanbooth::io::ply::read_ply;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_scanbooth"))
+}
+
+fn per_vertex_mm(a: &Path, b: &Path) -> (f64, f64) {
+    let a = read_ply(a).unwrap().cloud.positions;
+    let b = read_ply(b).unwrap().cloud.positions;
+    assert_eq!(a.len(), b.len());
+    let mut d: Vec<f64> = a
+        .iter()
+        .zip(&b)
+        .map(|(p, q)| 1e3 * f64::from(p.distance(*q)))
+        .collect();
+    d.sort_by(f64::total_cmp);
+    let mean = d.iter().sum::<f64>() / d.len() as f64;
+    (mean, d[(0.95 * (d.len() - 1) as f64).round() as usize])
+}
+
+const OUTPUTS: [&str; 10] = [
+    "merged.ply",
+    "body.ply",
+    "body.obj",
+    "body_canonical.ply",
+    "body_canonical.obj",
+    "measurements.json",
+    "measurements.csv",
+    "body.glb",
+    "preview.png",
+    "fit.json",
+];
+
+#[test]
+fn replay_of_the_demo_session_writes_every_output_and_fits_the_body() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("demo");
+    let o = bin()
+        .arg("replay")
+        .arg(root().join("fixtures/sessions/demo"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout).to_string();
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    // The operator summary: the measurement table, the fit quality, timings.
+    for needle in [
+        "Stature",
+        "Waist girth",
+        "fit: scan → body mean",
+        "time: merge",
+    ] {
+        assert!(stdout.contains(needle), "{needle} missing in:\n{stdout}");
+    }
+    for f in OUTPUTS {
+        let meta = std::fs::metadata(out.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+        assert!(meta.len() > 500, "{f}: {} bytes", meta.len());
+    }
+    use std::os::unix::fs::PermissionsExt;
+    let mode = std::fs::metadata(&out).unwrap().permissions().mode() & 0o777;
+    assert_eq!(
+        mode, 0o700,
+        "customer data: the output folder is owner-only"
+    );
+
+    let fit: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("fit.json")).unwrap()).unwrap();
+    assert_eq!(fit["format"], "scanbooth-fit");
+    assert_eq!(fit["model"]["encoding"], "local");
+    assert_eq!(fit["facing_deg"], 0.0);
+    let r = &fit["residuals_mm"];
+    let scan_mean = r["scan_to_model_mean"].as_f64().unwrap();
+    assert!(scan_mean > 0.5 && scan_mean < 7.0, "{r}");
+    assert!(r["inlier_fraction"].as_f64().unwrap() > 0.85, "{r}");
+
+    let m: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("measurements.json")).unwrap()).unwrap();
+    assert_eq!(m["units"], "mm");
+    let rows = m["measurements"].as_array().unwrap();
+    assert_eq!(rows.len(), 15);
+    let stature = rows.iter().find(|r| r["id"] == "stature").unwrap()["value_mm"]
+        .as_f64()
+        .unwrap();
+    // Ground truth 1659.1 mm (docs/measurements.md); the fit is 35 mm tall
+    // today, a guard, not the bar (ISO 20685-1: 4 mm).
+    assert!((stature - 1659.1).abs() < 50.0, "stature {stature} mm");
+    let csv = std::fs::read_to_string(out.join("measurements.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 16, "{csv}");
+
+    // Accuracy against the ground-truth mesh, in the scan pose.
+    let (mean, p95) = per_vertex_mm(
+        &out.join("body.ply"),
+        &root().join("fixtures/sessions/demo/ground_truth/body.ply"),
+    );
+    eprintln!(
+        "demo replay: per-vertex distance to ground truth mean {mean:.2} mm, p95 {p95:.2} mm"
+    );
+    assert!(
+        mean < 22.0 && p95 < 60.0,
+        "guard (bar 6 / 15 mm): mean {mean:.2}, p95 {p95:.2}"
+    );
+
+    // The same cloud through `scanbooth fit` gives the same body.
+    let out2 = tmp.path().join("fit");
+    let o = bin()
+        .arg("fit")
+        .arg(out.join("merged.ply"))
+        .arg("--out")
+        .arg(&out2)
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let fit2: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let (b1, b2) = (
+        fit["beta_std"].as_array().unwrap(),
+        fit2["beta_std"].as_array().unwrap(),
+    );
+    assert_eq!(b1.len(), b2.len());
+    for (x, y) in b1.iter().zip(b2) {
+        // Parallel sums may associate differently between runs.
+        assert!((x.as_f64().unwrap() - y.as_f64().unwrap()).abs() < 1e-3);
+    }
+    let (same, _) = per_vertex_mm(&out.join("body.ply"), &out2.join("body.ply"));
+    assert!(same < 0.1, "{same} mm");
+}
+
+#[test]
+fn replay_with_a_missing_model_file_names_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = bin()
+        .arg("replay")
+        .arg(root().join("fixtures/sessions/tiny"))
+        .args(["--model", "no-such.sbmodel", "--out"])
+        .arg(tmp.path().join("x"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("no-such.sbmodel"), "{err}");
+    assert!(!tmp.path().join("x").exists(), "nothing written");
+}
