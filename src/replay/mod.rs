@@ -135,7 +135,6 @@ pub struct ReplayOptions {
     pub preview: PreviewOptions,
 }
 
-
 /// Wall-clock time of each stage (ms).
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct Timings {
