@@ -315,6 +315,45 @@ property float y\nproperty float z\nend_header\n"
             run(&["session", "purge", "--yes", "trip"], d)
         },
     ),
+    ("shot: …: shot 5: the session has 2 shot(s)", |d| {
+        let s = root().join("fixtures/sessions/tiny");
+        run(
+            &["replay", s.to_str().unwrap(), "--shot", "5", "--out", "o"],
+            d,
+        )
+    }),
+    (
+        "…flat.ply: fit input `scan.normals`: 0 normals for … points; expected one unit normal per point (merge the views with normals)",
+        |d| {
+            let f = write(
+                d,
+                "flat.ply",
+                format!("{PLY_XYZ}end_header\n0 0 0\n1 0 0\n0 1 0\n").as_bytes(),
+            );
+            run(&["fit", &f, "--out", "o"], d)
+        },
+    ),
+    (
+        "…sheet.ply: fit did not converge to anything plausible: … (is the cloud a person standing in the booth, world frame, +Y up?)",
+        |d| {
+            // A 1 m × 1 m floor-like sheet with normals: not a person.
+            let mut t = String::new();
+            let n = 60;
+            t.push_str(&format!(
+                "ply\nformat ascii 1.0\nelement vertex {}\nproperty float x\nproperty float y\n\
+property float z\nproperty float nx\nproperty float ny\nproperty float nz\nend_header\n",
+                n * n
+            ));
+            for i in 0..n {
+                for j in 0..n {
+                    let (x, z) = (i as f32 / n as f32 - 0.5, j as f32 / n as f32 - 0.5);
+                    t.push_str(&format!("{x} 0.9 {z} 0 1 0\n"));
+                }
+            }
+            let f = write(d, "sheet.ply", t.as_bytes());
+            run(&["fit", &f, "--out", "o"], d)
+        },
+    ),
 ];
 
 /// `…`-separated pieces of `pattern` appear in `text` in order.

@@ -1,5 +1,5 @@
 //! Privacy (issue 8, item 6): the tool opens no socket — so nothing can
-//! listen — while it captures, merges or registers a customer's scan.
+//! listen — while it captures, merges or replays a customer's scan.
 //! Every 5 ms while the child runs, each of its file descriptors
 //! (`/proc/PID/fd/*`) is read; a socket shows as `socket:[inode]`.
 //! (Owner-only session folders and files are tested in tests/session.rs.)
@@ -116,6 +116,19 @@ fn merge_opens_no_socket() {
     let session = root().join("fixtures/sessions/lowres-320");
     check(&[
         "merge",
+        session.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+}
+
+#[test]
+fn replay_opens_no_socket() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let session = root().join("fixtures/sessions/lowres-320");
+    check(&[
+        "replay",
         session.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),

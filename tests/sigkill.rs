@@ -2,8 +2,8 @@
 //! with SIGKILL at 100 seeded moments — while it renders the simulated
 //! views, creates the session, or records — and every session left behind
 //! is valid: it opens and verifies, every listed frame reads back through
-//! its CRC, and a session with shots merges (every tenth one, to keep the
-//! test short).
+//! its CRC, and a session with shots replays end to end (`scanbooth replay`:
+//! merge, fit, outputs; every tenth one, to keep the test short).
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -81,9 +81,10 @@ fn kill_captures(tmp: &Path, worker: usize, count: usize) -> Tally {
             Some(shots) => {
                 with_shots += 1;
                 if with_shots % 10 == 1 {
-                    let out = tmp.join(format!("merged{worker}-{k}.ply"));
+                    // Replayable end to end: merge, fit, every output.
+                    let out = tmp.join(format!("replayed{worker}-{k}"));
                     let o = bin()
-                        .arg("merge")
+                        .arg("replay")
                         .arg(&dir)
                         .arg("--out")
                         .arg(&out)
@@ -95,6 +96,7 @@ fn kill_captures(tmp: &Path, worker: usize, count: usize) -> Tally {
                         "{what} ({shots} shots): {}",
                         String::from_utf8_lossy(&o.stderr)
                     );
+                    assert!(out.join("fit.json").is_file(), "{what}");
                     merged += 1;
                 }
             }
@@ -123,7 +125,7 @@ fn a_hundred_sigkills_leave_only_valid_sessions() {
     });
     eprintln!(
         "100 kills: {none} before the session existed, {empty} with no shot yet, \
-         {with_shots} with shots ({merged} merged)"
+         {with_shots} with shots ({merged} replayed)"
     );
     // The moments cover every phase, recording included.
     assert_eq!(none + empty + with_shots, 100);

@@ -39,7 +39,15 @@ pub fn fit(cloud: &Path, out: &Path, model_file: &Path, json: bool) -> Result<Ex
     let model = model(model_file)?;
     let data = read_ply(cloud)?;
     let source = serde_json::json!({ "cloud": cloud.display().to_string() });
-    let report = fit_to_outputs(&model, &data.cloud, out, &ReplayOptions::default(), source)?;
+    let report = fit_to_outputs(&model, &data.cloud, out, &ReplayOptions::default(), source)
+        .map_err(|e| {
+            // Name the cloud: the fit's own errors speak of `scan.normals`.
+            let e = CliError::from(e);
+            CliError {
+                error: e.error.context(cloud.display().to_string()),
+                class: e.class,
+            }
+        })?;
     finish(&report, out, json)
 }
 
