@@ -352,7 +352,7 @@ fn run(
     let image = render_preview(&fit.scan_mesh, Some(cloud), &options.preview)?;
     write_preview_png(&preview, &image)?;
     files.push(preview);
-    let warnings = warnings(&fit, merge.as_ref());
+    let warnings = warnings(&fit);
     let mut timings = Timings {
         merge_ms,
         fit_ms,
@@ -439,7 +439,7 @@ pub const WARN_INLIER_FRACTION: f64 = 0.85;
 /// body has no data or the fit missed it.
 pub const WARN_MODEL_TO_SCAN_P95: f64 = 0.025;
 
-fn warnings(fit: &FitResult, merge: Option<&MergeReport>) -> Vec<String> {
+fn warnings(fit: &FitResult) -> Vec<String> {
     let mut w = Vec::new();
     let r = &fit.residuals;
     if r.inlier_fraction < WARN_INLIER_FRACTION {
@@ -453,14 +453,6 @@ fn warnings(fit: &FitResult, merge: Option<&MergeReport>) -> Vec<String> {
         w.push(format!(
             "5 % of the body is more than {:.0} mm from any scan point: a region was not seen (a camera blocked or missing?)",
             1e3 * r.model_to_scan_p95
-        ));
-    }
-    if let Some(m) = merge
-        && m.cameras.len() < 6
-    {
-        w.push(format!(
-            "only {} camera(s) merged: the body is seen from fewer sides than the booth has",
-            m.cameras.len()
         ));
     }
     w
