@@ -149,25 +149,10 @@ fn depth_png_is_refused_as_colour() {
     );
 }
 
-/// A PNG that is only a valid signature, IHDR and IEND.
-fn header_only_png(w: u32, h: u32) -> Vec<u8> {
-    let mut ihdr = b"IHDR".to_vec();
-    ihdr.extend_from_slice(&w.to_be_bytes());
-    ihdr.extend_from_slice(&h.to_be_bytes());
-    ihdr.extend_from_slice(&[16, 0, 0, 0, 0]);
-    let mut png = vec![0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n'];
-    png.extend_from_slice(&13u32.to_be_bytes());
-    png.extend_from_slice(&ihdr);
-    png.extend_from_slice(&crc32fast::hash(&ihdr).to_be_bytes());
-    png.extend_from_slice(&0u32.to_be_bytes());
-    png.extend_from_slice(b"IEND");
-    png.extend_from_slice(&crc32fast::hash(b"IEND").to_be_bytes());
-    png
-}
-
 #[test]
 fn huge_declared_size_is_refused_before_allocating() {
-    let err = decode_depth_png(&header_only_png(100_000, 100_000), "huge.png").unwrap_err();
+    let err =
+        decode_depth_png(&common::png_header(0, 16, 100_000, 100_000), "huge.png").unwrap_err();
     match &err {
         DepthPngError::TooLarge {
             file,
@@ -184,7 +169,7 @@ fn huge_declared_size_is_refused_before_allocating() {
     }
     assert!(err.to_string().contains("100000x100000"), "{err}");
     // A plausible size with no image data is malformed, not a panic.
-    let err = decode_depth_png(&header_only_png(640, 480), "empty.png").unwrap_err();
+    let err = decode_depth_png(&common::png_header(0, 16, 640, 480), "empty.png").unwrap_err();
     assert!(
         matches!(err, DepthPngError::Malformed { ref file, .. } if file == "empty.png"),
         "{err:?}"

@@ -8,6 +8,8 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+mod common;
+
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
@@ -28,24 +30,6 @@ fn write(dir: &Path, name: &str, bytes: &[u8]) -> String {
 fn info(dir: &Path, name: &str, bytes: &[u8]) -> Output {
     let f = write(dir, name, bytes);
     run(&["info", &f], dir)
-}
-
-fn png(color_type: u8, bit_depth: u8, w: u32, h: u32) -> Vec<u8> {
-    fn chunk(kind: &[u8], data: &[u8]) -> Vec<u8> {
-        let mut c = (data.len() as u32).to_be_bytes().to_vec();
-        let mut body = kind.to_vec();
-        body.extend_from_slice(data);
-        c.extend_from_slice(&body);
-        c.extend_from_slice(&crc32fast::hash(&body).to_be_bytes());
-        c
-    }
-    let mut ihdr = w.to_be_bytes().to_vec();
-    ihdr.extend_from_slice(&h.to_be_bytes());
-    ihdr.extend_from_slice(&[bit_depth, color_type, 0, 0, 0]);
-    let mut out = vec![0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n'];
-    out.extend(chunk(b"IHDR", &ihdr));
-    out.extend(chunk(b"IEND", &[]));
-    out
 }
 
 fn copy_dir(from: &Path, to: &Path) {
@@ -160,11 +144,11 @@ property float y\nproperty float z\nend_header\n"
     }),
     (
         "…: PNG colour type is 8-bit RGB, expected 16-bit grayscale",
-        |d| info(d, "photo.png", &png(2, 8, 4, 4)),
+        |d| info(d, "photo.png", &common::png_header(2, 8, 4, 4)),
     ),
     (
         "…: PNG header declares 100000x100000 pixels, accepted are 1 to 100000000 pixels",
-        |d| info(d, "huge.png", &png(0, 16, 100_000, 100_000)),
+        |d| info(d, "huge.png", &common::png_header(0, 16, 100_000, 100_000)),
     ),
     ("…:1:…: …EOF while parsing…", |d| {
         let f = write(d, "cut.json", b"{\"version\": 1,");

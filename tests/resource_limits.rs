@@ -9,6 +9,8 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+mod common;
+
 /// Address-space limit of the child, KiB.
 const LIMIT_KIB: u64 = 128 * 1024;
 
@@ -116,25 +118,14 @@ property list uchar int vertex_indices\nend_header\n"
     assert_refused(&f, &["4000000000"]);
 }
 
-fn png_header(w: u32, h: u32) -> Vec<u8> {
-    let mut ihdr = b"IHDR".to_vec();
-    ihdr.extend_from_slice(&w.to_be_bytes());
-    ihdr.extend_from_slice(&h.to_be_bytes());
-    ihdr.extend_from_slice(&[16, 0, 0, 0, 0]);
-    let mut png = vec![0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n'];
-    png.extend_from_slice(&13u32.to_be_bytes());
-    png.extend_from_slice(&ihdr);
-    png.extend_from_slice(&crc32fast::hash(&ihdr).to_be_bytes());
-    png.extend_from_slice(&0u32.to_be_bytes());
-    png.extend_from_slice(b"IEND");
-    png.extend_from_slice(&crc32fast::hash(b"IEND").to_be_bytes());
-    png
-}
-
 #[test]
 fn a_png_declaring_100000_by_100000_pixels_is_refused() {
     let tmp = tempfile::tempdir().unwrap();
-    let f = write(tmp.path(), "huge.png", &png_header(100_000, 100_000));
+    let f = write(
+        tmp.path(),
+        "huge.png",
+        &common::png_header(0, 16, 100_000, 100_000),
+    );
     assert_refused(&f, &["100000x100000"]);
 }
 

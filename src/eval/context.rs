@@ -28,7 +28,6 @@ use crate::model::scape::{ScapeEncoder, centroid, triangle_parts};
 use crate::model::vertex::VertexEncoding;
 use crate::synth::people::PeopleGenerator;
 use glam::{DQuat, DVec3, Vec3};
-use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
 /// Population seed of the 8 rest bodies that calibrate the embedding's roll
@@ -37,39 +36,8 @@ const ROLL_CALIBRATION_SEED: u64 = 5;
 /// How many rest bodies calibrate the roll references.
 const ROLL_CALIBRATION_BODIES: usize = 8;
 
-/// One of the four encodings compared in the paper's Fig. 5.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum EncodingKind {
-    /// Stacked vertex positions (Allen et al.), no pose correction.
-    Vertex,
-    /// Global skeletal encoding (§2.4): un-posed into the canonical pose.
-    Global,
-    /// Local skeletal encoding (§2.5): bone vertices `w_ij · M_j v_i`.
-    Local,
-    /// SCAPE deformation gradients with the part rotations factored out.
-    Scape,
-}
-
-impl EncodingKind {
-    /// All four, in the order of the report's columns.
-    pub const ALL: [EncodingKind; 4] = [
-        EncodingKind::Vertex,
-        EncodingKind::Global,
-        EncodingKind::Local,
-        EncodingKind::Scape,
-    ];
-
-    /// Short name (`vertex`, `global`, `local`, `scape`).
-    pub fn name(self) -> &'static str {
-        match self {
-            EncodingKind::Vertex => "vertex",
-            EncodingKind::Global => "global",
-            EncodingKind::Local => "local",
-            EncodingKind::Scape => "scape",
-        }
-    }
-}
+/// One of the four encodings compared in the paper's Fig. 5 (the model's).
+pub use crate::model::statistical::EncodingKind;
 
 /// An encoded instance with what decoding it "in its own pose" needs.
 #[derive(Debug, Clone)]

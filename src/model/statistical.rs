@@ -114,8 +114,9 @@ impl Classify for ModelError {
     }
 }
 
-/// Which encoding a model is built in.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+/// Which encoding a model is built in (also the columns of the paper's
+/// Fig. 5 in `eval`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum EncodingKind {
     /// Stacked positions (Allen et al., paper §2.2).
@@ -129,6 +130,14 @@ pub enum EncodingKind {
 }
 
 impl EncodingKind {
+    /// All four, in the order of the evaluation report's columns.
+    pub const ALL: [EncodingKind; 4] = [
+        EncodingKind::Vertex,
+        EncodingKind::Global,
+        EncodingKind::Local,
+        EncodingKind::Scape,
+    ];
+
     /// The name used in files and on the command line.
     pub fn name(self) -> &'static str {
         match self {
@@ -141,14 +150,7 @@ impl EncodingKind {
 
     /// Parses [`EncodingKind::name`].
     pub fn parse(name: &str) -> Option<EncodingKind> {
-        [
-            EncodingKind::Vertex,
-            EncodingKind::Global,
-            EncodingKind::Local,
-            EncodingKind::Scape,
-        ]
-        .into_iter()
-        .find(|k| k.name() == name)
+        EncodingKind::ALL.into_iter().find(|k| k.name() == name)
     }
 
     /// Whether the encoding needs the skeleton embedding and skin weights.

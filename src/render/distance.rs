@@ -113,16 +113,7 @@ impl<'m> SurfaceDistance<'m> {
     /// Indexes `mesh`; errors if it has no triangle or fails
     /// [`TriMesh::validate`].
     pub fn new(mesh: &'m TriMesh) -> Result<SurfaceDistance<'m>, RenderError> {
-        mesh.validate().map_err(|e| RenderError::BadMesh {
-            field: "mesh".into(),
-            reason: e.to_string(),
-        })?;
-        if mesh.triangles.is_empty() {
-            return Err(RenderError::BadMesh {
-                field: "triangles".into(),
-                reason: "expected at least one triangle".into(),
-            });
-        }
+        super::check_mesh(mesh)?;
         let n = mesh.positions.len();
         let mut counts = vec![0usize; n + 1];
         let mut max_edge_sq = 0f32;

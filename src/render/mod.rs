@@ -24,6 +24,7 @@ pub mod raster;
 pub use preview::{PreviewOptions, render_preview, write_preview_png};
 
 use crate::error::{Classify, ErrorClass, classify_io};
+use crate::geom::TriMesh;
 
 /// Errors of the renderer.
 #[derive(Debug, thiserror::Error)]
@@ -82,4 +83,20 @@ impl Classify for RenderError {
             RenderError::Io { source, .. } => classify_io(source),
         }
     }
+}
+
+/// The check every renderer makes of its mesh: it validates
+/// ([`TriMesh::validate`]) and has at least one triangle.
+pub(crate) fn check_mesh(mesh: &TriMesh) -> Result<(), RenderError> {
+    mesh.validate().map_err(|e| RenderError::BadMesh {
+        field: "mesh".into(),
+        reason: e.to_string(),
+    })?;
+    if mesh.triangles.is_empty() {
+        return Err(RenderError::BadMesh {
+            field: "triangles".into(),
+            reason: "expected at least one triangle".into(),
+        });
+    }
+    Ok(())
 }

@@ -192,16 +192,7 @@ pub fn render_preview(
     options: &PreviewOptions,
 ) -> Result<RgbImage, RenderError> {
     options.validate()?;
-    mesh.validate().map_err(|e| RenderError::BadMesh {
-        field: "mesh".into(),
-        reason: e.to_string(),
-    })?;
-    if mesh.triangles.is_empty() {
-        return Err(RenderError::BadMesh {
-            field: "triangles".into(),
-            reason: "expected at least one triangle".into(),
-        });
-    }
+    super::check_mesh(mesh)?;
     let bounds = mesh.bounds().ok_or_else(|| RenderError::BadMesh {
         field: "positions".into(),
         reason: "expected at least one vertex".into(),

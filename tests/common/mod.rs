@@ -89,3 +89,24 @@ pub fn small_rig(n: u16, width: u32, height: u32, focal_px: f64) -> Rig {
     }
 }
 pub mod mock;
+
+/// A PNG of only its IHDR and IEND chunks (valid CRCs, no image data):
+/// what a hostile or mislabelled file's header claims, `w × h` pixels of
+/// `color_type` (0 gray, 2 RGB) at `bit_depth` bits.
+pub fn png_header(color_type: u8, bit_depth: u8, w: u32, h: u32) -> Vec<u8> {
+    fn chunk(kind: &[u8], data: &[u8]) -> Vec<u8> {
+        let mut c = (data.len() as u32).to_be_bytes().to_vec();
+        let mut body = kind.to_vec();
+        body.extend_from_slice(data);
+        c.extend_from_slice(&body);
+        c.extend_from_slice(&crc32fast::hash(&body).to_be_bytes());
+        c
+    }
+    let mut ihdr = w.to_be_bytes().to_vec();
+    ihdr.extend_from_slice(&h.to_be_bytes());
+    ihdr.extend_from_slice(&[bit_depth, color_type, 0, 0, 0]);
+    let mut out = vec![0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n'];
+    out.extend(chunk(b"IHDR", &ihdr));
+    out.extend(chunk(b"IEND", &[]));
+    out
+}
