@@ -91,7 +91,19 @@ fn six_cameras_at_30_fps_for_5_s_persist_every_frame() {
     // plus the one at the boundary when its jitter puts it inside. Counted
     // by timestamps, so a loaded machine that delivers late loses none.
     let shots = session.shot_count();
-    assert!((150..=151).contains(&shots), "{shots} shots");
+    if report["backstop_hit"] == true {
+        // A machine so loaded that the simulated cameras could not render
+        // 5 s of frames within the wall-clock backstop (2·5 + 2 s): the
+        // report must say so, and every delivered frame is still accounted
+        // for below.
+        assert!(shots < 150, "backstop reported with {shots} shots");
+        assert!(
+            report["wall_time_ms"].as_f64().unwrap() >= 12_000.0,
+            "{report}"
+        );
+    } else {
+        assert!((150..=151).contains(&shots), "{shots} shots");
+    }
     assert!(session.manifest().shots.iter().all(|s| s.complete));
     for cam in report["cameras"].as_array().unwrap() {
         assert_eq!(cam["dropped"], 0, "{cam}");

@@ -44,6 +44,10 @@ pub struct PipelineReport {
     pub shots_merged: usize,
     /// False when frames were dropped because persistence could not keep up.
     pub persistence_kept_up: bool,
+    /// The wall-clock backstop ([`super::wall_backstop`]) ended the run
+    /// before the cameras had delivered the capture time: fewer shots than
+    /// asked for (every delivered frame is still accounted for).
+    pub backstop_hit: bool,
     /// Per camera, ascending by id.
     pub cameras: Vec<CameraReport>,
     /// The camera events recorded in the session, in order.
@@ -270,6 +274,14 @@ impl fmt::Display for PipelineReport {
                 f,
                 "  WARNING: persistence could not keep up: {} frame(s) dropped (see the per-camera counts and the session's dropped_frames events)",
                 self.frames_dropped()
+            )?;
+        }
+        if self.backstop_hit {
+            writeln!(
+                f,
+                "  WARNING: the cameras delivered less than the capture time before the wall-clock backstop ({} shots in {:.1} s): a camera stalled or the machine could not keep up",
+                self.shots_persisted,
+                self.wall_time_ms / 1e3
             )?;
         }
         for c in &self.cameras {

@@ -372,6 +372,7 @@ pub fn run_capture_into(
         shots_processed,
         shots_merged,
         persistence_kept_up: dropped == 0,
+        backstop_hit: ctl.backstop_hit(),
         cameras: cameras_report,
         camera_events: manifest.camera_events.clone(),
         stages,

@@ -34,6 +34,8 @@ pub(crate) struct Control {
     failed: AtomicBool,
     failure: Mutex<Option<String>>,
     limit: AtomicBool,
+    /// The wall-clock backstop ended the run before the capture time.
+    backstop: AtomicBool,
 }
 
 impl Control {
@@ -45,6 +47,7 @@ impl Control {
             failed: AtomicBool::new(false),
             failure: Mutex::new(None),
             limit: AtomicBool::new(false),
+            backstop: AtomicBool::new(false),
         }
     }
 
@@ -77,6 +80,13 @@ impl Control {
         self.limit.load(Ordering::SeqCst)
     }
 
+    /// Whether the wall-clock backstop, not the capture time or the shot
+    /// count, ended the run (the cameras delivered less than the capture
+    /// time in [`super::wall_backstop`] of wall time).
+    pub(crate) fn backstop_hit(&self) -> bool {
+        self.backstop.load(Ordering::SeqCst)
+    }
+
     /// Whether a shot stamped `timestamp_ns` lies after the capture time of
     /// a run whose first shot was stamped `first_ns`.
     pub(crate) fn capture_time_over(&self, first_ns: u64, timestamp_ns: u64) -> bool {
@@ -86,7 +96,8 @@ impl Control {
 
     /// Whether camera threads should stop polling.
     pub(crate) fn should_stop(&self) -> bool {
-        if self.deadline.is_some_and(|d| Instant::now() >= d) {
+        if self.deadline.is_some_and(|d| Instant::now() >= d) && !self.limit_reached() {
+            self.backstop.store(true, Ordering::SeqCst);
             self.reach_limit();
         }
         self.stop.is_requested() || self.failed() || self.limit_reached()
@@ -837,6 +848,12 @@ mod tests {
         let ctl = Control::new(StopHandle::new(), past, Some(Duration::from_secs(1)));
         assert!(ctl.should_stop());
         assert!(ctl.limit_reached());
+        assert!(ctl.backstop_hit());
         assert_eq!(ctl.failure(), None);
+        // A run that reached its shot count before the backstop: not a cut.
+        let ctl = Control::new(StopHandle::new(), past, Some(Duration::from_secs(1)));
+        ctl.reach_limit();
+        assert!(ctl.should_stop());
+        assert!(!ctl.backstop_hit());
     }
 }
