@@ -12,6 +12,11 @@ pub const FORMAT_VERSION: u32 = 1;
 /// Synthetic sessions keep their ground truth (true surface, true rig) in
 /// this sub-folder; the reader ignores it.
 pub const GROUND_TRUTH_DIR: &str = "ground_truth";
+/// `scanbooth capture` writes the fitted body, measurements and report of
+/// the session's last shot into this sub-folder (docs/outputs.md); the
+/// reader ignores it, a purge removes it with the session, an anonymised
+/// copy leaves it out.
+pub const OUTPUTS_DIR: &str = "outputs";
 /// File name of the manifest inside the session folder.
 pub const MANIFEST_FILE: &str = "session.json";
 

@@ -47,8 +47,8 @@ use std::path::PathBuf;
 
 pub use manifest::{
     CameraEvent, CameraEventKind, ColorEntry, FORMAT, FORMAT_VERSION, FrameEntry, FrameKind,
-    GROUND_TRUTH_DIR, MANIFEST_FILE, Manifest, SessionStatus, Shot, camera_dir, color_file,
-    depth_file, parse_manifest,
+    GROUND_TRUTH_DIR, MANIFEST_FILE, Manifest, OUTPUTS_DIR, SessionStatus, Shot, camera_dir,
+    color_file, depth_file, parse_manifest,
 };
 pub use reader::{Session, SessionReport};
 pub use time::{now_rfc3339_utc, rfc3339_utc};

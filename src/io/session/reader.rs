@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use super::SessionError;
 use super::manifest::{
-    FrameEntry, GROUND_TRUTH_DIR, MANIFEST_FILE, Manifest, camera_dir, parse_manifest,
+    FrameEntry, GROUND_TRUTH_DIR, MANIFEST_FILE, Manifest, OUTPUTS_DIR, camera_dir, parse_manifest,
 };
 use super::validate::{frame_problems, manifest_problems};
 use crate::io::atomic::TEMP_SUFFIX;
@@ -222,7 +222,9 @@ fn count_unlisted(dir: &Path, m: &Manifest) -> Result<(usize, usize), SessionErr
     };
     for entry in read_dir(dir)? {
         let name = entry.file_name().to_string_lossy().into_owned();
-        if name == MANIFEST_FILE || (name == GROUND_TRUTH_DIR && entry.path().is_dir()) {
+        if name == MANIFEST_FILE
+            || ((name == GROUND_TRUTH_DIR || name == OUTPUTS_DIR) && entry.path().is_dir())
+        {
             continue;
         }
         if cam_dirs.contains(&name) && entry.path().is_dir() {
