@@ -45,6 +45,7 @@ pub mod pipeline;
 pub mod register;
 pub mod render;
 pub mod replay;
+pub mod report;
 pub mod synth;
 
 pub use error::ErrorClass;

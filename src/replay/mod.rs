@@ -11,6 +11,7 @@
 //!   fit.json                 coefficients β (σ), pose, residuals (mm), stages, timings, versions
 //!   measurements.json/.csv   the measurement set (mm), docs/measurements.md
 //!   preview.png              front / side / back of the fit, scan points coloured by distance
+//!   report.html              the operator's / customer's page (crate::report), self-contained
 //! ```
 //!
 //! Every file is written atomically (temporary name, fsync, rename). Units:
@@ -39,6 +40,7 @@ use crate::model::statistical::ModelError;
 use crate::register::{MergeReport, MultiviewOptions, RegisterError, merge_session};
 use crate::render::RenderError;
 use crate::render::preview::{PreviewOptions, render_preview, write_preview_png};
+use crate::report::CaptureSummary;
 
 /// Errors of a replay or a fit-to-outputs run; each names what failed.
 #[derive(Debug, thiserror::Error)]
@@ -202,6 +204,7 @@ pub fn fit_to_outputs(
         None,
         Instant::now(),
         0.0,
+        None,
     )
 }
 
@@ -262,6 +265,10 @@ pub fn replay_session(
         Some(merged.report),
         started,
         merge_ms,
+        Some(CaptureSummary::from_manifest(
+            session.manifest(),
+            options.shot,
+        )),
     )?;
     report.files.insert(0, merged_file);
     Ok(report)
@@ -306,6 +313,7 @@ fn run(
     merge: Option<MergeReport>,
     started: Instant,
     merge_ms: f64,
+    capture: Option<CaptureSummary>,
 ) -> Result<BodyReport, ReplayError> {
     let fm = fit_model(model)?;
     let t = Instant::now();
@@ -369,6 +377,18 @@ fn run(
     })?;
     write_file(&path, &text)?;
     files.push(path);
+    let report = ReportParts {
+        model,
+        fit: &fit,
+        measurements: &measurements,
+        merge: merge.as_ref(),
+        timings: &timings,
+        warnings: &warnings,
+        source: &source,
+        capture,
+    };
+    let preview = out.join("preview.png");
+    files.push(write_report(out, &preview, &options.preview, report)?);
     Ok(BodyReport {
         fit,
         measurements,
@@ -502,4 +522,80 @@ fn fit_json(
         "timings_ms": timings,
         "warnings": warnings,
     })
+}
+
+/// What `report.html` is made of, gathered at the end of [`run`].
+struct ReportParts<'a> {
+    model: &'a Model,
+    fit: &'a FitResult,
+    measurements: &'a Measurements,
+    merge: Option<&'a MergeReport>,
+    timings: &'a Timings,
+    warnings: &'a [String],
+    source: &'a Value,
+    capture: Option<CaptureSummary>,
+}
+
+/// Writes `report.html` into `out` (atomically), the preview PNG at
+/// `preview` inlined; returns its path.
+fn write_report(
+    out: &Path,
+    preview: &Path,
+    preview_options: &PreviewOptions,
+    parts: ReportParts<'_>,
+) -> Result<PathBuf, ReplayError> {
+    use crate::report::{ModelSummary, REPORT_FILE, ReportInput, StageTime, render_report_html};
+    let png = std::fs::read(preview).map_err(|source| ReplayError::Io {
+        path: preview.to_path_buf(),
+        source,
+    })?;
+    let field = |k: &str| parts.source.get(k).and_then(Value::as_str);
+    let input = match (field("session"), field("cloud")) {
+        (Some(dir), _) => format!(
+            "session {dir}, shot {}",
+            parts.capture.as_ref().map_or(0, |c| c.shot)
+        ),
+        (None, Some(cloud)) => format!("cloud {cloud}"),
+        (None, None) => parts.source.to_string(),
+    };
+    let t = parts.timings;
+    let mut processing = Vec::new();
+    if parts.merge.is_some() {
+        processing.push(("reading and merging the views", t.merge_ms));
+    }
+    processing.extend([
+        ("model fit", t.fit_ms),
+        ("measurements", t.measure_ms),
+        ("writing the outputs", t.outputs_ms),
+        ("total", t.total_ms),
+    ]);
+    let html = render_report_html(&ReportInput {
+        session_id: parts
+            .capture
+            .as_ref()
+            .map(|c| c.session_id.clone())
+            .or_else(|| field("session_id").map(str::to_string)),
+        input,
+        generated_utc: crate::io::session::now_rfc3339_utc(),
+        software_version: env!("CARGO_PKG_VERSION").to_string(),
+        model: ModelSummary::of(parts.model),
+        measurements: parts.measurements,
+        residuals: &parts.fit.residuals,
+        preview_png: Some(&png),
+        distance_range_m: preview_options.max_distance_m,
+        processing: processing
+            .into_iter()
+            .map(|(stage, ms)| StageTime {
+                stage: stage.to_string(),
+                ms,
+            })
+            .collect(),
+        capture: parts.capture,
+        merge: parts.merge,
+        warnings: parts.warnings.to_vec(),
+        checks: Vec::new(),
+    });
+    let path = out.join(REPORT_FILE);
+    write_file(&path, html.as_bytes())?;
+    Ok(path)
 }

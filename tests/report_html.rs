@@ -1,0 +1,256 @@
+//! `report.html` of the demo replay (issue 9 item 4): written beside the
+//! other outputs, self-contained (the preview PNG inlined bit-exact, no URL,
+//! no script), the customer's 15 measurements in it — and, ignored in a
+//! plain `cargo test` and run by .ci/test, opened in headless Chromium
+//! (Debian package `chromium`): the screenshot has the window's size, is not
+//! blank, shows the render's and the legend's colours, the browser logs no
+//! console message (a blocked fetch or a script error would be one), and the
+//! DOM it built has the measurement rows.
+//!
+//! The replay runs once per test binary (about 3 s optimised); both tests
+//! share its output folder.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+use scanbooth::render::ramp::ramp_color;
+use scanbooth::report::base64::encode_base64;
+
+/// The window Chromium renders into (px).
+const WINDOW: (u32, u32) = (1200, 3000);
+/// Longest a Chromium run may take before the test fails.
+const CHROMIUM_TIMEOUT: Duration = Duration::from_secs(60);
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The demo session replayed once (embedded default model) into a folder
+/// under the target's test scratch space; returns the output folder.
+fn demo_outputs() -> &'static Path {
+    static OUT: OnceLock<PathBuf> = OnceLock::new();
+    OUT.get_or_init(|| {
+        let base = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("report_html");
+        let _ = std::fs::remove_dir_all(&base);
+        std::fs::create_dir_all(&base).unwrap();
+        let out = base.join("demo");
+        let o = Command::new(env!("CARGO_BIN_EXE_scanbooth"))
+            .arg("replay")
+            .arg(root().join("fixtures/sessions/demo"))
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "replay failed:\n{}\n{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        out
+    })
+}
+
+fn report_html() -> String {
+    std::fs::read_to_string(demo_outputs().join("report.html")).unwrap()
+}
+
+#[test]
+fn the_demo_report_is_self_contained_with_the_preview_and_measurements() {
+    let out = demo_outputs();
+    let html = report_html();
+    // No network: no URL at all, no script, no external style sheet.
+    for needle in ["http://", "https://", "<script", "<link", "url("] {
+        assert!(!html.contains(needle), "report.html contains {needle:?}");
+    }
+    assert!(html.contains("Content-Security-Policy\" content=\"default-src 'none'"));
+    // The preview PNG, inlined bit-exact.
+    let png = std::fs::read(out.join("preview.png")).unwrap();
+    let uri = format!("src=\"data:image/png;base64,{}\"", encode_base64(&png));
+    assert!(html.contains(&uri), "preview.png is not inlined bit-exact");
+    assert_eq!(html.matches("<img ").count(), 1);
+    // The header, the 15 measurements, the fit quality and the timings.
+    assert!(html.contains("<title>Body scan report — demo</title>"));
+    assert!(html.contains("<dt>Captured</dt><dd>2026-12-13T20:21:47Z</dd>"));
+    assert_eq!(html.matches("<tr class=\"measurement\">").count(), 15);
+    assert!(html.contains("<td>Stature</td>"));
+    assert!(html.contains("Scan → body distance, mean"));
+    for stage in ["reading and merging the views", "model fit", "total"] {
+        assert!(html.contains(&format!("<td>{stage}</td>")), "{stage}");
+    }
+    assert!(html.contains("<td>Cameras</td><td class=\"num\">6 recorded of 6 in the rig</td>"));
+    // The same legend range as the preview (20 mm by default).
+    assert!(html.contains("<span style=\"left:100.00%\">20</span>"));
+    // Customer data: owner-only like the other outputs.
+    use std::os::unix::fs::PermissionsExt;
+    let mode = std::fs::metadata(out.join("report.html"))
+        .unwrap()
+        .permissions()
+        .mode()
+        & 0o077;
+    assert_eq!(mode, 0, "report.html is readable by others");
+}
+
+/// `chromium` or `chromium-browser` on the PATH.
+fn chromium() -> PathBuf {
+    for name in ["chromium", "chromium-browser"] {
+        let ok = Command::new(name)
+            .arg("--version")
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success());
+        if ok {
+            return PathBuf::from(name);
+        }
+    }
+    panic!(
+        "headless Chromium not found (tried `chromium` and `chromium-browser`): \
+         install the Debian package `chromium` (apt-get install -y chromium; .ci/test does it as root)"
+    );
+}
+
+/// Runs Chromium headless on `page` with `extra` flags; returns (stdout,
+/// stderr). Fails the test on a non-zero exit or after [`CHROMIUM_TIMEOUT`].
+fn run_chromium(page: &Path, profile: &Path, extra: &[String]) -> (String, String) {
+    let mut child = Command::new(chromium())
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-background-networking",
+            "--enable-logging=stderr",
+            "--v=0",
+            "--hide-scrollbars",
+        ])
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .args(extra)
+        .arg(format!("file://{}", page.display()))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Drain the pipes on threads so a chatty browser cannot block on them.
+    let mut so = child.stdout.take().unwrap();
+    let mut se = child.stderr.take().unwrap();
+    let t_out = std::thread::spawn(move || {
+        let mut s = String::new();
+        std::io::Read::read_to_string(&mut so, &mut s).map(|_| s)
+    });
+    let t_err = std::thread::spawn(move || {
+        let mut s = String::new();
+        std::io::Read::read_to_string(&mut se, &mut s).map(|_| s)
+    });
+    let started = Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        if started.elapsed() > CHROMIUM_TIMEOUT {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("Chromium did not finish within {CHROMIUM_TIMEOUT:?}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let stdout = t_out.join().unwrap().unwrap_or_default();
+    let stderr = t_err.join().unwrap().unwrap_or_default();
+    assert!(status.success(), "Chromium failed ({status}):\n{stderr}");
+    (stdout, stderr)
+}
+
+/// Pixels of `img` within `tol` of `rgb` in every channel.
+fn count_near(img: &image::RgbImage, rgb: [u8; 3], tol: u8) -> usize {
+    img.pixels()
+        .filter(|p| (0..3).all(|k| p.0[k].abs_diff(rgb[k]) <= tol))
+        .count()
+}
+
+#[test]
+#[ignore = "needs headless Chromium (Debian package `chromium`); run by .ci/test"]
+fn chromium_renders_the_demo_report_without_console_messages() {
+    let page = demo_outputs().join("report.html");
+    let scratch = tempfile::tempdir().unwrap();
+    let shot = scratch.path().join("report.png");
+    let started = Instant::now();
+    let (_, stderr) = run_chromium(
+        &page,
+        &scratch.path().join("profile"),
+        &[
+            format!("--screenshot={}", shot.display()),
+            format!("--window-size={},{}", WINDOW.0, WINDOW.1),
+        ],
+    );
+    eprintln!(
+        "chromium screenshot: {:.1} s",
+        started.elapsed().as_secs_f64()
+    );
+    // A blocked request (CSP), a script error or a console call would each
+    // be a CONSOLE line; the page has none of them.
+    let console: Vec<&str> = stderr.lines().filter(|l| l.contains(":CONSOLE")).collect();
+    assert!(
+        console.is_empty(),
+        "console messages:\n{}",
+        console.join("\n")
+    );
+
+    let img = image::open(&shot)
+        .unwrap_or_else(|e| panic!("{}: {e}", shot.display()))
+        .to_rgb8();
+    assert_eq!(img.dimensions(), WINDOW, "screenshot size");
+    // Not blank: the luminance varies.
+    let lum: Vec<f64> = img
+        .pixels()
+        .map(|p| 0.299 * f64::from(p.0[0]) + 0.587 * f64::from(p.0[1]) + 0.114 * f64::from(p.0[2]))
+        .collect();
+    let mean = lum.iter().sum::<f64>() / lum.len() as f64;
+    let var = lum.iter().map(|l| (l - mean).powi(2)).sum::<f64>() / lum.len() as f64;
+    assert!(
+        var > 100.0,
+        "screenshot looks blank: luminance variance {var:.1}"
+    );
+    // The render's colours: scan points on the surface are the ramp's green,
+    // and the legend runs through its yellow to its red.
+    let (green, yellow, red) = (
+        ramp_color(0.0, 0.02),
+        ramp_color(0.01, 0.02),
+        ramp_color(0.02, 0.02),
+    );
+    let (g, y, r) = (
+        count_near(&img, green, 6),
+        count_near(&img, yellow, 6),
+        count_near(&img, red, 6),
+    );
+    eprintln!("screenshot: luminance variance {var:.0}; pixels green {g}, yellow {y}, red {r}");
+    assert!(g > 500, "{g} green pixels (scan points on the body)");
+    assert!(
+        y > 50 && r > 50,
+        "legend colours: {y} yellow, {r} red pixels"
+    );
+    // Keep the screenshot for the operator docs when asked to.
+    if let Some(dest) = std::env::var_os("SCANBOOTH_REPORT_SCREENSHOT") {
+        std::fs::copy(&shot, &dest).unwrap();
+    }
+
+    // The DOM Chromium built: every measurement row, the legend, the image.
+    let (dom, stderr) = run_chromium(
+        &page,
+        &scratch.path().join("profile"),
+        &["--dump-dom".to_string()],
+    );
+    assert!(!stderr.lines().any(|l| l.contains(":CONSOLE")), "{stderr}");
+    assert_eq!(
+        dom.matches("<tr class=\"measurement\">").count(),
+        15,
+        "{dom:.2000}"
+    );
+    assert!(dom.contains("id=\"legend\""));
+    assert!(dom.contains("<img class=\"renders\""));
+    eprintln!(
+        "chromium, both runs: {:.1} s",
+        started.elapsed().as_secs_f64()
+    );
+}
