@@ -74,7 +74,7 @@ mod tests {
     #[test]
     fn random_bytes_round_trip_through_the_brute_force_decoder() {
         let mut rng = ChaCha8Rng::seed_from_u64(9);
-        for len in 0..200 {
+        for len in 0..200usize {
             let bytes: Vec<u8> = (0..len).map(|_| rng.random()).collect();
             let text = encode_base64(&bytes);
             assert_eq!(text.len(), len.div_ceil(3) * 4);
