@@ -12,6 +12,11 @@
 //!    several seconds more per person on this machine;
 //! 3. every scan registered with LARAP (`register_batch`, articulated start,
 //!    `registration_options()`), per-vertex error against the ground truth;
+//!    with `--landmarks`, also landmark pairs at the template's anatomical
+//!    landmarks (`register::larap::landmarks`: finger tips, wrists, elbows,
+//!    knees, heels, head top…), written as `NAME.landmarks.json` beside each
+//!    scan — on a synthetic scan the operator's click is emulated as the
+//!    scan point nearest the truth's landmark vertex (`pairs_on_scan`);
 //! 4. `Model::build` with the local encoding (offsets carried), the component
 //!    count chosen as the largest that keeps the file ≤ 9.5 MB (`--components`
 //!    overrides), written atomically to `--out` (default
@@ -20,7 +25,20 @@
 //! ```text
 //! cargo run --release --example make_default_model -- [--count N] [--seed S]
 //!     [--components M] [--work DIR] [--out FILE]
+//!     [--landmarks] [--landmark-weight W] [--cell H] [--split-components]
+//!     [--from-truth] [--register-only] [--floor-of MODEL]
 //! ```
+//!
+//! The diagnostic options: `--landmarks` (measured, not adopted for the
+//! committed file: models/README.md),
+//! `--landmark-weight` / `--cell` / `--split-components` (LARAP options
+//! beside `registration_options()`), `--from-truth` (build from the
+//! generated meshes themselves, no scan or registration: the comparison
+//! model of docs/model.md), `--register-only` (stop after the registration
+//! figures), `--floor-of MODEL` (only the floor below, of a model file). The report also gives the model's floor on the
+//! demo session's ground truth (`fixtures/sessions/demo/ground_truth`:
+//! encoded, projected on the kept and on the 20 fitted components, decoded
+//! in its own frames) and the registration error of the hand vertices.
 //!
 //! Needs the MakeHuman cache (`fixtures/makehuman/fetch`). Prints the figures
 //! as JSON on stdout (also written to `WORK/report.json`).
@@ -28,6 +46,8 @@ use glam::Vec3;
 use rayon::prelude::*;
 use scanbooth::body::assets::Assets;
 use scanbooth::body::population::PopulationOptions;
+use scanbooth::body::pose::Poser;
+use scanbooth::body::template::Template;
 use scanbooth::io::ply::{PlyEncoding, read_ply, write_cloud_ply};
 use scanbooth::model::encoding::PoseTarget;
 use scanbooth::model::statistical::{
@@ -37,6 +57,7 @@ use scanbooth::register::larap::batch::{
     BodyRegistrar, StartMethod, folder_jobs, register_batch, registration_options,
 };
 use scanbooth::register::larap::eval::{sample_surface, vertex_errors};
+use scanbooth::register::larap::landmarks::{anatomical_landmarks, landmarks_json, pairs_on_scan};
 use scanbooth::synth::people::PeopleGenerator;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -48,13 +69,14 @@ const SIZE_BUDGET: usize = 9_500_000;
 fn arg<T: std::str::FromStr>(args: &[String], name: &str) -> Result<Option<T>, String> {
     match args.iter().position(|a| a == name) {
         None => Ok(None),
-        Some(k) => args
-            .get(k + 1)
-            .ok_or(format!("{name} needs a value"))?
-            .replace('_', "")
-            .parse()
-            .map(Some)
-            .map_err(|_| format!("{name}: not a valid value")),
+        Some(k) => {
+            let v = args.get(k + 1).ok_or(format!("{name} needs a value"))?;
+            // Numbers may be written 20_270_101; paths keep their underscores.
+            v.parse()
+                .or_else(|_| v.replace('_', "").parse())
+                .map(Some)
+                .map_err(|_| format!("{name}: not a valid value"))
+        }
     }
 }
 
@@ -67,6 +89,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         arg(&args, "--work")?.unwrap_or_else(|| PathBuf::from("target/default-model"));
     let out: PathBuf =
         arg(&args, "--out")?.unwrap_or_else(|| PathBuf::from("models/default.sbmodel"));
+    if let Some(file) = arg::<PathBuf>(&args, "--floor-of")? {
+        let model = Model::read(&file)?;
+        let floor = demo_floor(&model, &[20, model.pca().n_components()])?;
+        println!("{}", serde_json::to_string_pretty(&floor)?);
+        return Ok(());
+    }
+    let flag = |name: &str| args.iter().any(|a| a == name);
+    let use_landmarks = flag("--landmarks");
+    let from_truth = flag("--from-truth");
+    let mut larap_options = registration_options();
+    if let Some(w) = arg::<f64>(&args, "--landmark-weight")? {
+        larap_options.landmark_weight = w;
+    }
+    if let Some(h) = arg::<f32>(&args, "--cell")? {
+        larap_options.lattice.cell_size_m = h;
+    }
+    if flag("--split-components") {
+        larap_options.lattice.split_components = true;
+    }
     if seed == 20_261_213 {
         return Err("seed 20_261_213 is the fixtures' population: the test bodies must not be in the training set".into());
     }
@@ -87,6 +128,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             ..Default::default()
         },
     )?;
+    let template = Template::load(&assets)?;
+    let landmarks = anatomical_landmarks(&template)?;
     let truths: Vec<(Vec<Vec3>, f32)> = (0..count)
         .into_par_iter()
         .map(|i| -> Result<(Vec<Vec3>, f32), String> {
@@ -98,6 +141,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 PlyEncoding::BinaryLittleEndian,
             )
             .map_err(|e| e.to_string())?;
+            let lm_file = scans.join(format!("body_{i:04}.landmarks.json"));
+            if use_landmarks {
+                let pairs = pairs_on_scan(&landmarks, &p.mesh.positions, &sample.cloud);
+                std::fs::write(&lm_file, landmarks_json(&pairs)).map_err(|e| e.to_string())?;
+            } else if lm_file.exists() {
+                std::fs::remove_file(&lm_file).map_err(|e| e.to_string())?;
+            }
             Ok((p.mesh.positions, p.person.stature))
         })
         .collect::<Result<_, _>>()?;
@@ -106,28 +156,58 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     // 3. LARAP registration of every scan.
     let t = Instant::now();
-    let registrar = BodyRegistrar::from_assets(&assets, registration_options())?;
-    let jobs = folder_jobs(&scans, &registered)?;
-    let done = std::sync::atomic::AtomicUsize::new(0);
-    let outcomes = register_batch(&registrar, &jobs, StartMethod::Articulated, &|_| {
-        let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-        eprint!("\rregistered {n}/{count}");
-    });
-    eprintln!();
-    let register_s = t.elapsed().as_secs_f64();
     let mut instances = Vec::with_capacity(count);
     let mut errors_mm = Vec::with_capacity(count);
     let mut p95_mm = Vec::with_capacity(count);
-    for (i, o) in outcomes.iter().enumerate() {
-        if let Err(e) = &o.result {
-            return Err(format!("registration of {} failed: {e}", o.job.target.display()).into());
+    if from_truth {
+        instances = truths.iter().map(|t| t.0.clone()).collect();
+        errors_mm = vec![0.0; count];
+        p95_mm = vec![0.0; count];
+    } else {
+        let registrar = BodyRegistrar::from_assets(&assets, larap_options.clone())?;
+        let jobs = folder_jobs(&scans, &registered)?;
+        let jobs: Vec<_> = jobs.into_iter().take(count).collect();
+        let done = std::sync::atomic::AtomicUsize::new(0);
+        let outcomes = register_batch(&registrar, &jobs, StartMethod::Articulated, &|_| {
+            let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            eprint!("\rregistered {n}/{count}");
+        });
+        eprintln!();
+        for (i, o) in outcomes.iter().enumerate() {
+            if let Err(e) = &o.result {
+                return Err(
+                    format!("registration of {} failed: {e}", o.job.target.display()).into(),
+                );
+            }
+            let mesh = read_ply(&o.job.out)?.into_mesh();
+            let e = vertex_errors(&mesh.positions, &truths[i].0);
+            errors_mm.push(e.mean * 1e3);
+            p95_mm.push(e.p95 * 1e3);
+            instances.push(mesh.positions);
         }
-        let mesh = read_ply(&o.job.out)?.into_mesh();
-        let e = vertex_errors(&mesh.positions, &truths[i].0);
-        errors_mm.push(e.mean * 1e3);
-        p95_mm.push(e.p95 * 1e3);
-        instances.push(mesh.positions);
     }
+    let register_s = t.elapsed().as_secs_f64();
+    // Registration error of the hand vertices (dominant cmu_mb bone a hand,
+    // finger or thumb bone).
+    let poser = Poser::load(&assets, &template, "cmu_mb")?;
+    let hand_vertices: Vec<usize> = (0..poser.weights().vertex_count())
+        .filter(|&i| {
+            poser.weights().vertex(i).first().is_some_and(|inf| {
+                poser.rig().bones.get(inf.bone as usize).is_some_and(|b| {
+                    b.name.contains("Hand") || b.name.contains("Finger") || b.name.contains("Thumb")
+                })
+            })
+        })
+        .collect();
+    let hand_mm: Vec<f64> = instances
+        .iter()
+        .zip(&truths)
+        .map(|(reg, truth)| {
+            let a: Vec<Vec3> = hand_vertices.iter().map(|&i| reg[i]).collect();
+            let b: Vec<Vec3> = hand_vertices.iter().map(|&i| truth.0[i]).collect();
+            vertex_errors(&a, &b).mean * 1e3
+        })
+        .collect();
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     let max = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
     eprintln!(
@@ -137,6 +217,24 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         mean(&p95_mm)
     );
 
+    if flag("--register-only") {
+        let report = serde_json::json!({
+            "count": count,
+            "landmarks": if use_landmarks { landmarks.len() } else { 0 },
+            "larap": { "cell_size_m": larap_options.lattice.cell_size_m, "split_components": larap_options.lattice.split_components, "landmark_weight": larap_options.landmark_weight },
+            "registration_vertex_error_mm": {
+                "mean": mean(&errors_mm), "worst_person_mean": max(&errors_mm), "mean_p95": mean(&p95_mm),
+                "per_person": errors_mm, "per_person_p95": p95_mm,
+                "hands_mean": mean(&hand_mm), "hands_per_person": hand_mm, "hand_vertices": hand_vertices.len(),
+            },
+            "seconds": { "registration": register_s },
+        });
+        let text = serde_json::to_string_pretty(&report)?;
+        std::fs::write(work.join("report.json"), &text)?;
+        println!("{text}");
+        return Ok(());
+    }
+
     // 4. The model.
     let t = Instant::now();
     let encoder = ModelEncoder::from_assets(&assets, EncodingKind::Local)?;
@@ -145,10 +243,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let options = BuildOptions {
         components: Some(components.unwrap_or(count - 1)),
         seed,
-        source: format!(
-            "{count} synthetic adults of population seed {seed} (ground truth: MakeHuman default rig, DQS), \
-             scanned as 50k noisy surface samples (1.5 mm), registered with LARAP (articulated start)"
-        ),
+        source: if from_truth {
+            format!(
+                "{count} synthetic adults of population seed {seed} (ground truth: MakeHuman default rig, DQS), \
+                 the generated meshes themselves (diagnostic: no scan, no registration)"
+            )
+        } else {
+            format!(
+                "{count} synthetic adults of population seed {seed} (ground truth: MakeHuman default rig, DQS), \
+                 scanned as 50k noisy surface samples (1.5 mm), registered with LARAP (articulated start{})",
+                if use_landmarks {
+                    format!(", {} emulated anatomical landmark pairs", landmarks.len())
+                } else {
+                    String::new()
+                }
+            )
+        },
         build_date: Some(utc_date_today()),
         progress: Some(Arc::new(|p| {
             if p.stage == "encode" && p.done % 20 == 0 {
@@ -191,6 +301,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let recon_all = recon(&full, full.pca().n_components())?;
     let recon_m = recon(&full, m)?;
+    // The model's floor on the demo session's ground truth (not in the
+    // training set): encoded, projected, decoded in its own frames.
+    let floor = demo_floor(&full, &[20, m, full.pca().n_components()])?;
     let model = full.with_components(m)?;
     model.write(&out)?;
     let bytes = std::fs::metadata(&out)?.len();
@@ -212,8 +325,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "reconstruction_own_pose_mm": { "kept_components": recon_m, "all_components": recon_all },
         "registration_vertex_error_mm": {
             "mean": mean(&errors_mm), "worst_person_mean": max(&errors_mm), "mean_p95": mean(&p95_mm),
-            "per_person": errors_mm,
+            "per_person": errors_mm, "per_person_p95": p95_mm,
+            "hands_mean": mean(&hand_mm), "hands_per_person": hand_mm, "hand_vertices": hand_vertices.len(),
         },
+        "landmarks": if use_landmarks && !from_truth { landmarks.len() } else { 0 },
+        "larap": { "cell_size_m": larap_options.lattice.cell_size_m, "split_components": larap_options.lattice.split_components, "landmark_weight": larap_options.landmark_weight },
+        "from_truth": from_truth,
+        "demo_truth_floor_mm": floor,
         "stature_m": { "min": stature.iter().copied().fold(f64::INFINITY, f64::min), "max": max(&stature) },
         "seconds": { "synth_and_scans": synth_s, "registration": register_s, "encoder_fit": encoder_s, "build": build_s, "total": t_all.elapsed().as_secs_f64() },
     });
@@ -221,4 +339,31 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     std::fs::write(work.join("report.json"), &text)?;
     println!("{text}");
     Ok(())
+}
+
+/// The model's floor on the demo session's ground truth (not in any
+/// training set): the truth encoded, projected on the first `comps`
+/// components and decoded in its own frames; per-vertex mean and p95 (mm).
+fn demo_floor(
+    model: &Model,
+    comps: &[usize],
+) -> Result<serde_json::Map<String, serde_json::Value>, Box<dyn std::error::Error>> {
+    let demo_truth = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures/sessions/demo/ground_truth/body.ply");
+    let truth = read_ply(&demo_truth)?.into_mesh();
+    let (beta, pose) = model.project(&truth.positions)?;
+    let pose = pose.ok_or("the local encoding gives a pose")?;
+    let mut floor = serde_json::Map::new();
+    for &c in comps {
+        let back = model.synthesize(
+            &beta[..c.min(beta.len())],
+            PoseTarget::Frames(&pose.bone_to_world),
+        )?;
+        let e = vertex_errors(&back.positions, &truth.positions);
+        floor.insert(
+            format!("{c}_components"),
+            serde_json::json!({ "mean": e.mean * 1e3, "p95": e.p95 * 1e3 }),
+        );
+    }
+    Ok(floor)
 }

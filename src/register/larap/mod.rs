@@ -23,6 +23,7 @@ use crate::error::{Classify, ErrorClass};
 pub mod batch;
 pub mod eval;
 pub mod icp;
+pub mod landmarks;
 pub mod lattice;
 pub mod solver;
 
