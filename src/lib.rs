@@ -37,6 +37,7 @@ pub mod error;
 pub mod eval;
 pub mod fit;
 pub mod geom;
+pub mod health;
 pub mod inspect;
 pub mod io;
 pub mod measure;

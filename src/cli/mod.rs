@@ -15,6 +15,7 @@ mod merge;
 mod model;
 mod register;
 mod replay;
+mod rig;
 mod session;
 mod synth;
 
@@ -138,6 +139,11 @@ enum Command {
     Session {
         #[command(subcommand)]
         command: session::SessionCommand,
+    },
+    /// The booth's daily health check of its cameras (run on the empty booth).
+    Rig {
+        #[command(subcommand)]
+        command: RigCommand,
     },
     /// Register the MakeHuman template to a scan (articulated or rigid
     /// start, then LARAP non-rigid ICP) and write it with the template's
@@ -298,21 +304,58 @@ enum SynthCommand {
         /// A body mesh (PLY, booth world, metres) instead of a generated person.
         #[arg(long, conflicts_with = "person")]
         body: Option<PathBuf>,
+        /// The empty booth (the floor alone), for `scanbooth rig check`; no
+        /// MakeHuman assets needed.
+        #[arg(long, conflicts_with_all = ["body", "person"])]
+        empty: bool,
+        /// With --empty: record a rig with one camera broken (operator
+        /// training): missing:CAM, scale:CAM*FACTOR, scale:CAM/FACTOR
+        /// (its depth_scale multiplied/divided) or rotate:CAM@DEGREES.
+        #[arg(long = "break", requires = "empty")]
+        break_spec: Option<String>,
         /// Seed of the population and of the sensor noise.
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// Which person of the population (index).
         #[arg(long, default_value_t = 0)]
         person: usize,
-        /// Number of shots.
-        #[arg(long, default_value_t = 1)]
-        shots: usize,
+        /// Number of shots (default 1; 10 with --empty, so that the frame
+        /// rate is measurable).
+        #[arg(long)]
+        shots: Option<usize>,
         /// Exact depth (no sensor model).
         #[arg(long)]
         exact: bool,
         /// Output session folder (created; must not exist or be empty).
         #[arg(long)]
         out: PathBuf,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum RigCommand {
+    /// Check every camera on the empty booth: streaming, frame rate, depth
+    /// units and pose from the floor, overlap with its neighbours; a verdict
+    /// per camera and what to do (docs/rig-check.md). Exit 0 when no camera
+    /// fails (warnings included), 1 when one does.
+    Check {
+        /// Rig file (default: the rig recorded in --session; for live
+        /// cameras calib/booth6.json).
+        #[arg(long)]
+        rig: Option<PathBuf>,
+        /// A recording of the empty booth (`scanbooth capture` or `synth
+        /// session --empty`). Without it: the rig's live cameras (feature `live`).
+        #[arg(long, required = cfg!(not(feature = "live")))]
+        session: Option<PathBuf>,
+        /// The frame rate every camera should stream at (frames/s).
+        #[arg(long, default_value_t = 30.0)]
+        fps: f64,
+        /// Seed of the floor search (RANSAC).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Machine-readable JSON on stdout instead of the table.
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -441,6 +484,16 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
             })
         }
         Command::Session { command } => session::run(command),
+        Command::Rig {
+            command:
+                RigCommand::Check {
+                    rig: rig_file,
+                    session,
+                    fps,
+                    seed,
+                    json,
+                },
+        } => rig::check(rig_file.as_deref(), session.as_deref(), fps, seed, json),
         Command::Replay {
             session,
             out,
@@ -485,12 +538,35 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
             SynthCommand::Session {
                 rig,
                 body,
+                empty,
+                break_spec,
                 seed,
                 person,
                 shots,
                 exact,
                 out,
-            } => synth::session(&rig, body.as_deref(), seed, person, shots, exact, &out),
+            } => {
+                if empty {
+                    synth::empty_session(
+                        &rig,
+                        break_spec.as_deref(),
+                        seed,
+                        shots.unwrap_or(10),
+                        exact,
+                        &out,
+                    )
+                } else {
+                    synth::session(
+                        &rig,
+                        body.as_deref(),
+                        seed,
+                        person,
+                        shots.unwrap_or(1),
+                        exact,
+                        &out,
+                    )
+                }
+            }
         },
         Command::Model { command } => match command {
             ModelCommand::Build {

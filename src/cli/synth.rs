@@ -138,3 +138,52 @@ pub fn session(
     );
     Ok(ExitCode::SUCCESS)
 }
+
+/// Records the empty booth (the floor alone) seen by `rig`, with the camera
+/// of `break_spec` broken in the recorded rig when given (docs/rig-check.md).
+pub fn empty_session(
+    rig: &Path,
+    break_spec: Option<&str>,
+    seed: u64,
+    shots: usize,
+    exact: bool,
+    out: &Path,
+) -> Result<ExitCode, CliError> {
+    let brk = break_spec
+        .map(scanbooth::health::parse_break)
+        .transpose()?;
+    let rig = Rig::load(rig)?;
+    if let Some(brk) = &brk {
+        // Names a camera that is not in the rig before anything is written.
+        scanbooth::health::break_rig(&rig, brk)?;
+    }
+    let id = out.file_name().map_or_else(
+        || "session".to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    let options = ScanOptions {
+        seed,
+        shots: shots.max(1),
+        sensor: !exact,
+        ..Default::default()
+    };
+    eprintln!(
+        "synth session: rendering the empty booth: {} cameras × {} shot(s) …",
+        rig.cameras.len(),
+        options.shots
+    );
+    let manifest =
+        scanbooth::health::write_empty_booth_session(out, &id, &rig, brk.as_ref(), &options)?;
+    let broken = match &brk {
+        Some(b) => format!(", camera {} broken in the recorded rig", b.camera()),
+        None => String::new(),
+    };
+    println!(
+        "wrote empty-booth session {} ({} cameras, {} shots{broken}); check it with: scanbooth rig check --session {}",
+        out.display(),
+        manifest.cameras.len(),
+        manifest.shots.len(),
+        out.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
