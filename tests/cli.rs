@@ -45,8 +45,8 @@ fn help_lists_only_working_commands() {
     assert_eq!(
         commands,
         [
-            "info", "capture", "merge", "replay", "fit", "session", "register", "calib", "synth",
-            "eval", "model", "help"
+            "info", "capture", "merge", "replay", "fit", "session", "rig", "register", "calib",
+            "synth", "eval", "model", "help"
         ],
         "{text}"
     );
