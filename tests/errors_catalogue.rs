@@ -340,13 +340,30 @@ property float z\nproperty float nx\nproperty float ny\nproperty float nz\nend_h
     ),
     (
         "--break \"spin:1\": expected missing:CAM, scale:CAM*FACTOR, scale:CAM/FACTOR or rotate:CAM@DEGREES",
-        |d| run(&["synth", "session", "--empty", "--break", "spin:1", "--out", "x"], d),
+        |d| {
+            run(
+                &[
+                    "synth", "session", "--empty", "--break", "spin:1", "--out", "x",
+                ],
+                d,
+            )
+        },
     ),
     (
         "rig check: expected_fps = 0: expected a positive number of frames per second",
         |d| {
             let s = root().join("fixtures/sessions/tiny");
-            run(&["rig", "check", "--session", s.to_str().unwrap(), "--fps", "0"], d)
+            run(
+                &[
+                    "rig",
+                    "check",
+                    "--session",
+                    s.to_str().unwrap(),
+                    "--fps",
+                    "0",
+                ],
+                d,
+            )
         },
     ),
 ];

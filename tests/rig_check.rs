@@ -79,9 +79,17 @@ fn healthy_empty_booth_every_camera_ok() {
         );
     }
     // The rig predicts overlaps and the data measured them, all agreeing.
-    let measured: Vec<_> = report.overlaps.iter().filter(|p| p.agree.is_some()).collect();
+    let measured: Vec<_> = report
+        .overlaps
+        .iter()
+        .filter(|p| p.agree.is_some())
+        .collect();
     assert!(measured.len() >= 3, "{:?}", report.overlaps);
-    assert!(measured.iter().all(|p| p.agree == Some(true)), "{:?}", report.overlaps);
+    assert!(
+        measured.iter().all(|p| p.agree == Some(true)),
+        "{:?}",
+        report.overlaps
+    );
 }
 
 #[test]
@@ -192,7 +200,12 @@ fn synth_empty(dir: &Path, name: &str, brk: Option<&str>) -> PathBuf {
         args.extend(["--break", b]);
     }
     let o = run(&args, dir);
-    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     out
 }
 
@@ -201,10 +214,21 @@ fn binary_json_carries_per_camera_verdicts_and_exit_codes() {
     let tmp = tempfile::tempdir().unwrap();
     let healthy = synth_empty(tmp.path(), "healthy", None);
     let o = run(
-        &["rig", "check", "--session", healthy.to_str().unwrap(), "--json"],
+        &[
+            "rig",
+            "check",
+            "--session",
+            healthy.to_str().unwrap(),
+            "--json",
+        ],
         tmp.path(),
     );
-    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["verdict"], "ok");
     let cams = v["cameras"].as_array().unwrap();
@@ -216,16 +240,26 @@ fn binary_json_carries_per_camera_verdicts_and_exit_codes() {
     }
 
     let broken = synth_empty(tmp.path(), "missing", Some("missing:1"));
-    let o = run(&["rig", "check", "--session", broken.to_str().unwrap()], tmp.path());
-    assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = run(
+        &["rig", "check", "--session", broken.to_str().unwrap()],
+        tmp.path(),
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(text.contains("camera 1: fail: no frames"), "{text}");
     assert!(text.contains("rig: FAIL"), "{text}");
     // Every other camera's table row says ok.
     for cam in [0, 2, 3, 4, 5] {
         assert!(
-            text.lines()
-                .any(|l| l.split_whitespace().take(2).eq([cam.to_string().as_str(), "ok"])),
+            text.lines().any(|l| l
+                .split_whitespace()
+                .take(2)
+                .eq([cam.to_string().as_str(), "ok"])),
             "camera {cam}: {text}"
         );
     }
@@ -235,7 +269,11 @@ fn binary_json_carries_per_camera_verdicts_and_exit_codes() {
 fn binary_bad_rig_file_exits_2_naming_the_file() {
     let tmp = tempfile::tempdir().unwrap();
     let session = synth_empty(tmp.path(), "s", None);
-    std::fs::write(tmp.path().join("bad-rig.json"), b"{\"version\": 1, \"name\": ").unwrap();
+    std::fs::write(
+        tmp.path().join("bad-rig.json"),
+        b"{\"version\": 1, \"name\": ",
+    )
+    .unwrap();
     let o = run(
         &[
             "rig",
@@ -251,12 +289,17 @@ fn binary_bad_rig_file_exits_2_naming_the_file() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("bad-rig.json"), "{err}");
     // A session folder that does not exist is bad input too, named.
-    let o = run(&["rig", "check", "--session", "no-such-session"], tmp.path());
+    let o = run(
+        &["rig", "check", "--session", "no-such-session"],
+        tmp.path(),
+    );
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("no-such-session"));
     // A malformed --break is refused before anything is written.
     let o = run(
-        &["synth", "session", "--empty", "--break", "spin:1", "--out", "x"],
+        &[
+            "synth", "session", "--empty", "--break", "spin:1", "--out", "x",
+        ],
         tmp.path(),
     );
     assert_eq!(o.status.code(), Some(2));

@@ -52,7 +52,9 @@ pub fn check(
 fn live(_rig: Option<&Path>) -> Result<(Rig, Box<dyn FrameSource>), CliError> {
     // clap requires --session without the `live` feature.
     Err(CliError {
-        error: anyhow::anyhow!("rig check: give --session EMPTY_SESSION (live cameras need the `live` feature)"),
+        error: anyhow::anyhow!(
+            "rig check: give --session EMPTY_SESSION (live cameras need the `live` feature)"
+        ),
         class: scanbooth::ErrorClass::BadInput,
     })
 }

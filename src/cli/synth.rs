@@ -149,9 +149,7 @@ pub fn empty_session(
     exact: bool,
     out: &Path,
 ) -> Result<ExitCode, CliError> {
-    let brk = break_spec
-        .map(scanbooth::health::parse_break)
-        .transpose()?;
+    let brk = break_spec.map(scanbooth::health::parse_break).transpose()?;
     let rig = Rig::load(rig)?;
     if let Some(brk) = &brk {
         // Names a camera that is not in the rig before anything is written.

@@ -175,7 +175,10 @@ pub fn write_empty_booth_session(
         Some(RigBreak::Missing { camera }) => Some(*camera),
         _ => None,
     };
-    let scene = with_floor(&TriMesh::new(Vec::new(), Vec::new()), options.floor_half_size);
+    let scene = with_floor(
+        &TriMesh::new(Vec::new(), Vec::new()),
+        options.floor_half_size,
+    );
     let mut writer = SessionWriter::create(dir, &recorded, id)?;
     for shot in 0..options.shots {
         let seed = options.seed.wrapping_add(0x1000 * shot as u64);
@@ -243,9 +246,20 @@ mod tests {
                 degrees: 5.0
             }
         );
-        for bad in ["", "missing", "scale:2", "scale:2*0", "rotate:1", "spin:1@5", "missing:x"] {
+        for bad in [
+            "",
+            "missing",
+            "scale:2",
+            "scale:2*0",
+            "rotate:1",
+            "spin:1@5",
+            "missing:x",
+        ] {
             let err = parse_break(bad).unwrap_err().to_string();
-            assert!(err.contains("--break") && err.contains("expected") || err.contains("positive"), "{bad}: {err}");
+            assert!(
+                err.contains("--break") && (err.contains("expected") || err.contains("positive")),
+                "{bad}: {err}"
+            );
         }
     }
 

@@ -227,7 +227,10 @@ mod tests {
             ]
         );
         assert_eq!(got[0].sequences, [0, 1, 2, 3, 4]);
-        assert_eq!(got[0].last.as_ref().map(|f| f.timestamp_ns), Some(50_000_000));
+        assert_eq!(
+            got[0].last.as_ref().map(|f| f.timestamp_ns),
+            Some(50_000_000)
+        );
         // Bounded by max_duration plus one poll wait (and scheduling slack).
         assert!(elapsed < Duration::from_millis(2000), "{elapsed:?}");
     }

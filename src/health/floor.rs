@@ -103,10 +103,10 @@ fn median(values: &mut [f64]) -> Option<f64> {
     }
     values.sort_unstable_by(f64::total_cmp);
     let n = values.len();
-    Some(if n % 2 == 1 {
-        values[n / 2]
-    } else {
+    Some(if n.is_multiple_of(2) {
         (values[n / 2 - 1] + values[n / 2]) / 2.0
+    } else {
+        values[n / 2]
     })
 }
 
@@ -127,7 +127,7 @@ pub fn measure_floor(
     )?;
     let centre = pose.translation;
     let height = centre.y - floor.height;
-    if !(height > 0.05) {
+    if height.is_nan() || height <= 0.05 {
         return Ok(FloorOutcome::NotSeen {
             reason: format!(
                 "the rig puts the camera {} mm from the floor plane",
@@ -148,7 +148,7 @@ pub fn measure_floor(
             continue;
         }
         let z_pred = height / -ray_world.y;
-        if z_pred < camera.depth_min || z_pred > camera.depth_max {
+        if !(camera.depth_min..=camera.depth_max).contains(&z_pred) {
             continue;
         }
         ratios.push(p.z / z_pred);
@@ -210,8 +210,7 @@ pub fn measure_floor(
     }
     let centroid = sum / points_world.len().max(1) as f64;
     let n = plane.normal;
-    let floor_height_m =
-        (n.dot(centre) - measured - n.x * centroid.x - n.z * centroid.z) / n.y;
+    let floor_height_m = (n.dot(centre) - measured - n.x * centroid.x - n.z * centroid.z) / n.y;
     Ok(FloorOutcome::Found {
         measurement: FloorMeasurement {
             floor_pixels,
@@ -226,7 +225,8 @@ pub fn measure_floor(
     })
 }
 
-const REFINE: &str = "run `scanbooth calib refine` (with a person in the booth) and check the camera's mounting";
+const REFINE: &str =
+    "run `scanbooth calib refine` (with a person in the booth) and check the camera's mounting";
 
 /// The depth-units and pose findings of a floor measurement (thresholds in
 /// the module docs of [`crate::health`]).

@@ -62,8 +62,11 @@
 //!    height difference, not the raw nearest-neighbour distance, which the
 //!    in-plane point spacing would dominate), averaged over both
 //!    directions. A gap above 30 mm is a disagreement. A camera that
-//!    disagrees with every measured neighbour is the culprit → *fail*; a
-//!    disagreement between two non-culprits → *warning* on both; a camera
+//!    disagrees with every measured neighbour (at least two, or one that
+//!    agrees with another camera) is the culprit → *fail*; a disagreement
+//!    with a culprit or with a camera whose depth-units or pose check
+//!    failed is explained by it; any other disagreement → *warning* on
+//!    both cameras; a camera
 //!    with almost no floor (< 10 points) where the rig says it overlaps a
 //!    neighbour that sees the floor there (≥ 50 points) → *warning*.
 //!    A rotation about the vertical axis slides the floor along itself and
@@ -388,7 +391,17 @@ pub fn check_rig(
         .par_iter()
         .map(|p| overlap::measure_pair(p, floor_points.get(&p.a), floor_points.get(&p.b)))
         .collect();
-    let mut overlap_findings = overlap::judge(&cameras, &overlaps, &floor_points);
+    let failed: std::collections::BTreeSet<u16> = per_camera
+        .iter()
+        .filter(|(c, _)| {
+            c.findings.iter().any(|f| {
+                f.verdict == Verdict::Fail
+                    && matches!(f.check, CheckKind::DepthUnits | CheckKind::Pose)
+            })
+        })
+        .map(|(c, _)| c.camera)
+        .collect();
+    let mut overlap_findings = overlap::judge(&cameras, &overlaps, &floor_points, &failed);
 
     let mut checks: Vec<CameraCheck> = per_camera.into_iter().map(|(c, _)| c).collect();
     for check in &mut checks {
@@ -431,10 +444,10 @@ pub fn median_fps(timestamps_ns: &[u64]) -> Option<f64> {
     }
     dt.sort_unstable();
     let n = dt.len();
-    let median = if n % 2 == 1 {
-        dt[n / 2] as f64
-    } else {
+    let median = if n.is_multiple_of(2) {
         (dt[n / 2 - 1] as f64 + dt[n / 2] as f64) / 2.0
+    } else {
+        dt[n / 2] as f64
     };
     Some(1e9 / median)
 }
@@ -486,9 +499,12 @@ fn check_camera(
                 "no frames: the stream ended without any".to_string()
             }
         };
-        check
-            .findings
-            .push(Finding::new(CheckKind::Streaming, Verdict::Fail, why, &connect));
+        check.findings.push(Finding::new(
+            CheckKind::Streaming,
+            Verdict::Fail,
+            why,
+            &connect,
+        ));
         return Ok((check, None));
     };
     if (last.depth.width, last.depth.height) != (camera.width, camera.height) {
@@ -507,10 +523,7 @@ fn check_camera(
         StreamEnd::Failed(reason) => Finding::new(
             CheckKind::Streaming,
             Verdict::Warning,
-            format!(
-                "{} frames, then the stream failed: {reason}",
-                check.frames
-            ),
+            format!("{} frames, then the stream failed: {reason}", check.frames),
             &connect,
         ),
         _ => Finding::new(
@@ -572,10 +585,7 @@ fn frame_rate_finding(check: &CameraCheck, expected_fps: f64) -> Finding {
         return Finding::new(
             CheckKind::FrameRate,
             Verdict::Warning,
-            format!(
-                "frame rate not measurable from {} frame(s)",
-                check.frames
-            ),
+            format!("frame rate not measurable from {} frame(s)", check.frames),
             "record or collect more frames (several shots) to measure it",
         );
     };

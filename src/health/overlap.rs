@@ -20,7 +20,7 @@
 //! the two directions' medians (a → b, and minus b → a), when each has at
 //! least [`MIN_POINTS`] values (one direction alone otherwise).
 
-use std::collections::{BTreeMap, HashSet};
+use std::collections::{BTreeMap, BTreeSet, HashSet};
 
 use glam::{DVec3, Vec3};
 use serde::Serialize;
@@ -92,7 +92,12 @@ fn cell_of(x: f64, z: f64) -> Cell {
 }
 
 /// The floor cells `camera` (at `pose`) sees (module docs).
-pub fn cells_seen(camera: &Camera, pose: &RigidTransform, floor_height: f64, half: f64) -> HashSet<Cell> {
+pub fn cells_seen(
+    camera: &Camera,
+    pose: &RigidTransform,
+    floor_height: f64,
+    half: f64,
+) -> HashSet<Cell> {
     let world_to_camera = pose.inverse();
     let n = (half / CELL_M).ceil() as i32;
     let cos_max = MAX_INCIDENCE_DEG.to_radians().cos();
@@ -105,15 +110,13 @@ pub fn cells_seen(camera: &Camera, pose: &RigidTransform, floor_height: f64, hal
                 (f64::from(k) + 0.5) * CELL_M,
             );
             let q = world_to_camera.apply_point_f64(centre);
-            if !(q.z >= camera.depth_min && q.z <= camera.depth_max) {
+            if !(camera.depth_min..=camera.depth_max).contains(&q.z) {
                 continue;
             }
             let u = camera.fx * q.x / q.z + camera.cx;
             let v = camera.fy * q.y / q.z + camera.cy;
-            if !(u >= -0.5
-                && u < f64::from(camera.width) - 0.5
-                && v >= -0.5
-                && v < f64::from(camera.height) - 0.5)
+            if !((-0.5..f64::from(camera.width) - 0.5).contains(&u)
+                && (-0.5..f64::from(camera.height) - 0.5).contains(&v))
             {
                 continue;
             }
@@ -191,8 +194,8 @@ fn directed_gap(from: &[Vec3], to: &[Vec3]) -> Option<f64> {
             if first.dist_sq > max_sq {
                 return None;
             }
-            let mean_y = near.iter().map(|n| f64::from(to[n.index].y)).sum::<f64>()
-                / near.len() as f64;
+            let mean_y =
+                near.iter().map(|n| f64::from(to[n.index].y)).sum::<f64>() / near.len() as f64;
             Some(f64::from(p.y) - mean_y)
         })
         .collect();
@@ -231,11 +234,13 @@ pub fn measure_pair(
 
 /// The overlap finding of every camera of `cameras` (culprit rule in the
 /// module docs of [`crate::health`]); `floor_points` has the cameras whose
-/// floor was found.
+/// floor was found, `failed` those whose own floor check (depth units or
+/// pose) failed: a disagreement with one of them is explained by it.
 pub fn judge(
     cameras: &[Camera],
     pairs: &[PairCheck],
     floor_points: &BTreeMap<u16, Vec<Vec3>>,
+    failed: &BTreeSet<u16>,
 ) -> BTreeMap<u16, Finding> {
     // (neighbour, gap mm, agree) of every measured pair, per camera.
     let mut measured: BTreeMap<u16, Vec<(u16, f64, bool)>> = BTreeMap::new();
@@ -245,8 +250,7 @@ pub fn judge(
             measured.entry(p.b).or_default().push((p.a, -gap, agree));
         }
     }
-    let agrees_with_someone =
-        |id: u16| measured.get(&id).is_some_and(|v| v.iter().any(|m| m.2));
+    let agrees_with_someone = |id: u16| measured.get(&id).is_some_and(|v| v.iter().any(|m| m.2));
     let culprit = |id: u16| -> bool {
         let Some(v) = measured.get(&id) else {
             return false;
@@ -255,6 +259,7 @@ pub fn judge(
             && v.iter().all(|m| !m.2)
             && (v.len() >= 2 || v.iter().any(|m| agrees_with_someone(m.0)))
     };
+    let explained = |id: u16| failed.contains(&id) || culprit(id);
     let list = |v: &[(u16, f64, bool)]| {
         v.iter()
             .map(|(n, gap, _)| format!("camera {n}: {gap:+.0} mm"))
@@ -278,7 +283,8 @@ pub fn judge(
                 } else {
                     return None;
                 };
-                (me <= FEW_POINTS && other >= MIN_POINTS).then_some(other_id)
+                (me <= FEW_POINTS && other >= MIN_POINTS && !explained(other_id))
+                    .then_some(other_id)
             })
             .collect();
         let finding = if culprit(id) {
@@ -295,7 +301,7 @@ pub fn judge(
             let unexplained: Vec<(u16, f64, bool)> = mine
                 .iter()
                 .copied()
-                .filter(|m| !m.2 && !culprit(m.0))
+                .filter(|m| !m.2 && !explained(m.0))
                 .collect();
             if !unexplained.is_empty() {
                 Finding::new(
@@ -386,7 +392,9 @@ mod tests {
 
     #[test]
     fn gap_is_the_height_difference_not_the_spacing() {
-        let cells: HashSet<Cell> = (-10..10).flat_map(|i| (-10..10).map(move |k| (i, k))).collect();
+        let cells: HashSet<Cell> = (-10..10)
+            .flat_map(|i| (-10..10).map(move |k| (i, k)))
+            .collect();
         let pair = PredictedOverlap { a: 0, b: 1, cells };
         // Two samplings of the floor 4 cm apart in x/z (spacing dominates
         // the raw nearest-neighbour distance), 45 mm apart in height.
@@ -423,7 +431,7 @@ mod tests {
             pair(1, 3, 1.0),
         ];
         let floors: BTreeMap<u16, Vec<Vec3>> = (0..4).map(|c| (c, Vec::new())).collect();
-        let found = judge(&rig.cameras, &pairs, &floors);
+        let found = judge(&rig.cameras, &pairs, &floors, &BTreeSet::new());
         let verdicts: Vec<(u16, Verdict)> = found.iter().map(|(c, f)| (*c, f.verdict)).collect();
         assert_eq!(
             verdicts,
@@ -434,7 +442,15 @@ mod tests {
                 (3, Verdict::Ok)
             ]
         );
-        assert!(found[&2].message.contains("camera 0: +60 mm"), "{}", found[&2].message);
-        assert!(found[&0].message.contains("the other 1 neighbour(s) failed"));
+        assert!(
+            found[&2].message.contains("camera 0: +60 mm"),
+            "{}",
+            found[&2].message
+        );
+        assert!(
+            found[&0]
+                .message
+                .contains("the other 1 neighbour(s) failed")
+        );
     }
 }

@@ -64,7 +64,7 @@ pub fn plain_number(x: f64) -> String {
 /// `1 inch`, `1 m`), for a `depth_scale` (units per metre).
 pub fn unit_name(depth_scale: f64) -> String {
     let inch = 1000.0 / 25.4;
-    if within(depth_scale, inch) && (depth_scale / inch - 1.0).abs() < 1e-3 {
+    if (depth_scale / inch - 1.0).abs() < 1e-3 {
         return "1 inch".to_string();
     }
     if (depth_scale / (inch * 1000.0) - 1.0).abs() < 1e-3 {
@@ -160,9 +160,16 @@ mod tests {
             m.message
         );
         assert_eq!(diagnose_scale(4.1, 1000.0).unwrap().factor, 4.0);
-        assert_eq!(diagnose_scale(1000.0 / 25.4, 1000.0).unwrap().factor, 1000.0 / 25.4);
+        assert_eq!(
+            diagnose_scale(1000.0 / 25.4, 1000.0).unwrap().factor,
+            1000.0 / 25.4
+        );
         let inch = diagnose_scale(0.0254, 1000.0).unwrap();
-        assert!(inch.message.contains("the camera reports 1 inch units"), "{}", inch.message);
+        assert!(
+            inch.message.contains("the camera reports 1 inch units"),
+            "{}",
+            inch.message
+        );
     }
 
     #[test]
@@ -178,7 +185,11 @@ mod tests {
         // The rig says 0.001 (metres per unit): depths come out 10^6 too far.
         let m = diagnose_scale(1.0e6, 0.001).unwrap();
         assert_eq!(m.suggested_depth_scale, 1000.0);
-        assert!(m.message.contains("looks like metres per unit"), "{}", m.message);
+        assert!(
+            m.message.contains("looks like metres per unit"),
+            "{}",
+            m.message
+        );
     }
 
     #[test]
