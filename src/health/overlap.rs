@@ -374,16 +374,12 @@ mod tests {
             .map(|c| c.camera_to_world().unwrap())
             .collect();
         let pairs = predict_overlaps(&rig, &rig.cameras, &poses);
-        // Every camera has at least one predicted neighbour on another tower.
-        for c in 0..6u16 {
-            assert!(
-                pairs
-                    .iter()
-                    .any(|p| (p.a == c || p.b == c) && p.a / 2 != p.b / 2),
-                "camera {c}: {:?}",
-                pairs.iter().map(|p| (p.a, p.b)).collect::<Vec<_>>()
-            );
-        }
+        // The low cameras (0, 2, 4) share the central floor; the high ones
+        // see the floor only beyond the axis, where no other camera's view
+        // shares 0.25 m² with theirs at an incidence below 70°.
+        let ids: Vec<(u16, u16)> = pairs.iter().map(|p| (p.a, p.b)).collect();
+        assert_eq!(ids, [(0, 2), (0, 4), (2, 4)]);
+        assert!(pairs.iter().all(|p| p.cells.len() >= MIN_SHARED_CELLS));
         // A cell straight below a camera is outside its view.
         let seen = cells_seen(&rig.cameras[0], &poses[0], 0.0, 6.0);
         let t = poses[0].translation;

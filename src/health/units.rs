@@ -164,7 +164,9 @@ mod tests {
             diagnose_scale(1000.0 / 25.4, 1000.0).unwrap().factor,
             1000.0 / 25.4
         );
-        let inch = diagnose_scale(0.0254, 1000.0).unwrap();
+        // The camera reports inches, the rig says mm: r = 39.37 / 1000.
+        let inch = diagnose_scale(0.03937, 1000.0).unwrap();
+        assert_eq!((inch.factor, inch.rig_scale_too_small), (25.4, false));
         assert!(
             inch.message.contains("the camera reports 1 inch units"),
             "{}",
