@@ -657,3 +657,160 @@ fn diagnose_demo_options() {
         eprintln!("  by dominant bone (mean mm, vertices): {:?}", &rows[..8]);
     }
 }
+
+/// Body region of a bone of the cmu_mb rig (for the error decomposition).
+fn region(bone: &str) -> &'static str {
+    let b = bone.to_ascii_lowercase();
+    if b.contains("finger") || b.contains("thumb") || b.ends_with("hand") {
+        "hands"
+    } else if b.contains("forearm") {
+        "forearms"
+    } else if b.ends_with("arm") {
+        "upper arms"
+    } else if b.contains("shoulder") || b.contains("clavicle") {
+        "shoulders"
+    } else if b.contains("toe") || b.ends_with("foot") {
+        "feet"
+    } else if b.ends_with("leg") && !b.contains("up") {
+        "shins"
+    } else if b.contains("upleg") {
+        "thighs"
+    } else if b.contains("neck") || b.contains("head") {
+        "head + neck"
+    } else {
+        "torso"
+    }
+}
+
+/// Per-region mean (mm) of per-vertex errors, by each vertex's dominant bone.
+fn by_region(err: &[f64]) -> String {
+    let w = world();
+    let weights = w.encoding.weights();
+    let names = &w.encoding.embedding().bone_names;
+    let mut acc: Vec<(&str, f64, usize)> = Vec::new();
+    for (i, e) in err.iter().enumerate() {
+        let r = region(&names[weights.vertex(i)[0].bone as usize]);
+        match acc.iter_mut().find(|a| a.0 == r) {
+            Some(a) => {
+                a.1 += e;
+                a.2 += 1;
+            }
+            None => acc.push((r, *e, 1)),
+        }
+    }
+    acc.iter()
+        .map(|(r, s, n)| format!("{r} {:.1}", s / *n as f64))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Diagnostic (ignored by default): where the demo error comes from. The
+/// truth's own pose (encoded) with the projected shape, the same with the
+/// frozen bones at rest, the fit on dense noise-free samples of the truth,
+/// the fit on the merged cloud, and the fit on the merged cloud started
+/// from the truth's state.
+#[test]
+#[ignore]
+fn decompose_demo_error() {
+    let w = world();
+    let model = w.model();
+    let (cloud, truth) = demo_cloud();
+    let o = FitOptions::default();
+    let ev = Evaluator::new(&model, o.components).unwrap();
+    let emb = w.encoding.embedding();
+    let enc = w.encoding.encode(&truth.positions).unwrap();
+    let mut beta = w.pca.project_std(&enc.features).unwrap();
+    beta.truncate(o.components);
+    let pose = enc.pose.unwrap().pose;
+    let eval = |label: &str, state: &FitState| {
+        let v = ev.vertices(&ev.pose(state).unwrap());
+        let v: Vec<Vec3> = v.iter().map(|p| p.as_vec3()).collect();
+        let err = per_vertex_mm(&v, &truth.positions);
+        let (mean, p95) = mean_p95(&err);
+        eprintln!(
+            "{label}: mean {mean:.2} / p95 {p95:.2} mm; {}",
+            by_region(&err)
+        );
+    };
+    let oracle = FitState {
+        pose: pose.clone(),
+        beta: beta.clone(),
+    };
+    eval("oracle (truth pose, projected β)", &oracle);
+    let mut frozen = oracle.clone();
+    for (j, name) in emb.bone_names.iter().enumerate() {
+        if o.frozen_bones.contains(name) {
+            let th = scanbooth::fit::jacobian::rotation_vector(pose.local_rotations[j]);
+            eprintln!(
+                "  truth local rotation of frozen {name}: {:.1}°",
+                th.length().to_degrees()
+            );
+            frozen.pose.local_rotations[j] = DQuat::IDENTITY;
+        }
+    }
+    eval("oracle with frozen bones at rest", &frozen);
+    let mut mean_shape = oracle.clone();
+    mean_shape.beta.iter_mut().for_each(|b| *b = 0.0);
+    eval("oracle pose, mean shape", &mean_shape);
+    let show = |label: &str, r: &FitResult| {
+        report(label, r);
+        let err = per_vertex_mm(&r.scan_mesh.positions, &truth.positions);
+        let (mean, p95) = mean_p95(&err);
+        eprintln!(
+            "  {label}: mean {mean:.2} / p95 {p95:.2} mm; {}",
+            by_region(&err)
+        );
+    };
+    let dense = sample_cloud(&truth, 60_000, 0.0, 7);
+    show(
+        "dense noise-free truth",
+        &fit_body(&model, &dense, &o).unwrap(),
+    );
+    show("merged cloud", &fit_body(&model, &cloud, &o).unwrap());
+    let old_frozen: Vec<String> = [
+        "LHipJoint",
+        "RHipJoint",
+        "LeftToeBase",
+        "RightToeBase",
+        "LeftFingerBase",
+        "RightFingerBase",
+        "LeftHandFinger1",
+        "RightHandFinger1",
+        "LThumb",
+        "RThumb",
+    ]
+    .iter()
+    .map(|s| (*s).to_string())
+    .collect();
+    let mut variants: Vec<(String, FitOptions)> = Vec::new();
+    let mut v = o.clone();
+    v.area_sampling = false;
+    v.frozen_bones = old_frozen.clone();
+    variants.push(("old default (by index, distal bones frozen)".into(), v));
+    let mut v = o.clone();
+    v.frozen_bones = old_frozen.clone();
+    variants.push(("area sampling, distal bones frozen".into(), v));
+    let mut v = o.clone();
+    v.area_sampling = false;
+    variants.push(("by index, distal bones free".into(), v));
+    let mut v = o.clone();
+    v.frozen_bones
+        .extend(["LHipJoint".to_string(), "RHipJoint".to_string()]);
+    variants.push(("new default but hip links frozen".into(), v));
+    let mut v = o.clone();
+    v.scan_to_model_weight = 2.0;
+    variants.push(("new default, scan→model 2".into(), v));
+    let mut v = o.clone();
+    v.region_weights = vec![("LeftHand".into(), 0.5), ("RightHand".into(), 0.5)];
+    variants.push(("new default, hands weight 0.5".into(), v));
+    let mut v = o.clone();
+    v.frozen_bones.clear();
+    variants.push(("new default, fingers free too".into(), v));
+    for (name, v) in &variants {
+        show(name, &fit_body(&model, &cloud, v).unwrap());
+    }
+    show(
+        "merged cloud from the frozen oracle",
+        &scanbooth::fit::fit_body_from(&model, &cloud, &o, &frozen).unwrap(),
+    );
+}

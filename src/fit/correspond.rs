@@ -120,9 +120,12 @@ impl Pairs {
 
 /// Makes the pairs (module docs) for the sampled model vertices `samples`
 /// (body vertex indices) with all body vertices at `positions` and unit
-/// normals `normals` (world).
+/// normals `normals` (world). `sample_weights` (indexed like `samples`;
+/// empty: all 1) multiplies every pair of a sampled vertex, in both
+/// directions (region weights of the data term).
 pub fn make_pairs(
     samples: &[usize],
+    sample_weights: &[f64],
     positions: &[DVec3],
     normals: &[Vec3],
     scan: &ScanData,
@@ -152,10 +155,11 @@ pub fn make_pairs(
             (w > 0.0).then_some((w, ns, q))
         })
         .collect();
+    let region = |slot: usize| sample_weights.get(slot).copied().unwrap_or(1.0);
     let mut model_to_scan = 0;
     for (slot, pair) in m2s.into_iter().enumerate() {
         if let Some((w, n, q)) = pair {
-            quadrics[slot].add(w * norm, n, options.point_weight, q);
+            quadrics[slot].add(w * norm * region(slot), n, options.point_weight, q);
             used[slot] = true;
             model_to_scan += 1;
         }
@@ -185,7 +189,7 @@ pub fn make_pairs(
     let mut scan_to_model = 0;
     for (slot, w, n, s) in s2m.into_iter().flatten() {
         quadrics[slot].add(
-            w * norm * options.scan_to_model_weight,
+            w * norm * options.scan_to_model_weight * region(slot),
             n,
             options.point_weight,
             s,

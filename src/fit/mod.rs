@@ -30,6 +30,7 @@ pub use error::FitError;
 pub use prior::{JointLimits, PriorWeights};
 pub use schedule::{
     FitOptions, FitResult, StageKind, StageOptions, StageReport, Termination, fit_body,
+    fit_body_from,
 };
 pub use stats::ResidualStats;
 

@@ -45,9 +45,11 @@ impl Default for JointLimits {
     /// / z): spine segments 30 / 20 / 20 each; neck segments 35 / 40 / 30;
     /// head 35 / 45 / 30; clavicles 20 / 15 / 20; upper arms 90 / 60 / 90;
     /// forearms 150 / 80 / 15 (a hinge with pronation, no sideways bend);
-    /// hands 70 / 30 / 40; hip joints 5 / 5 / 5 (rigid pelvis links); thighs
-    /// 90 / 45 / 60; shins 150 / 20 / 10 (a hinge); feet 45 / 20 / 30;
-    /// toes, fingers and thumbs 30 / 15 / 30.
+    /// hands 70 / 30 / 40; thighs 90 / 45 / 60; shins 150 / 20 / 10 (a
+    /// hinge); feet 45 / 20 / 30; hip links 20 / 20 / 20, toes 45 / 45 / 45,
+    /// finger bases and thumbs 70 / 70 / 70 (they carry the training frames'
+    /// systematic rest offset, see the code); others (the fingers) 30 / 15 /
+    /// 30.
     fn default() -> Self {
         let mut bones = Vec::new();
         let mut add = |names: &[&str], r: AxisRanges| {
@@ -62,10 +64,19 @@ impl Default for JointLimits {
         add(&["LeftArm", "RightArm"], sym(90.0, 60.0, 90.0));
         add(&["LeftForeArm", "RightForeArm"], sym(150.0, 80.0, 15.0));
         add(&["LeftHand", "RightHand"], sym(70.0, 30.0, 40.0));
-        add(&["LHipJoint", "RHipJoint"], sym(5.0, 5.0, 5.0));
         add(&["LeftUpLeg", "RightUpLeg"], sym(90.0, 45.0, 60.0));
         add(&["LeftLeg", "RightLeg"], sym(150.0, 20.0, 10.0));
         add(&["LeftFoot", "RightFoot"], sym(45.0, 20.0, 30.0));
+        // The training bodies' embedded frames of these bones sit far from
+        // the template's canonical structure (the demo truth: finger bases
+        // 32°, thumbs 47°, toes 25°, hip links 8-11°; `docs/fit.md`), so
+        // their ranges must hold that systematic rest offset.
+        add(&["LHipJoint", "RHipJoint"], sym(20.0, 20.0, 20.0));
+        add(&["LeftToeBase", "RightToeBase"], sym(45.0, 45.0, 45.0));
+        add(
+            &["LeftFingerBase", "RightFingerBase", "LThumb", "RThumb"],
+            sym(70.0, 70.0, 70.0),
+        );
         JointLimits {
             bones,
             default_range: sym(30.0, 15.0, 30.0),

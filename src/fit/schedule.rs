@@ -68,6 +68,15 @@ pub struct FitOptions {
     pub components: usize,
     /// Model vertices sampled for pairs.
     pub model_samples: usize,
+    /// Model vertices sampled evenly by surface area (each vertex's share
+    /// of its triangles' areas on the mean body) instead of evenly by index.
+    /// The template's hands and face are finely tessellated: by index, the
+    /// fingers hold a large share of the samples for little surface.
+    pub area_sampling: bool,
+    /// Data-term weights per body region: `(bone, w)` multiplies the pairs of
+    /// every sampled vertex whose dominant bone is `bone` or in its subtree
+    /// (the deepest listed ancestor wins); unlisted regions weigh 1.
+    pub region_weights: Vec<(String, f64)>,
     /// Scan points queried scan → model.
     pub scan_samples: usize,
     /// Scan points kept in the kd-tree (an even subsample of the cloud).
@@ -82,8 +91,11 @@ pub struct FitOptions {
     pub sigma: f64,
     /// Weight of scan → model pairs.
     pub scan_to_model_weight: f64,
-    /// Bones not fitted (they follow their parents): fingers, thumbs, toes
-    /// and the rigid hip links by default.
+    /// Bones not fitted (they follow their parents at their canonical local
+    /// rotation): the fingers (`LeftHandFinger1`, `RightHandFinger1`) by
+    /// default. Finger bases, thumbs, toes and hip links are fitted: the
+    /// training bodies' frames of those bones sit 8-47° from the canonical
+    /// structure, so holding them at rest put the hands 2-3 cm off.
     pub frozen_bones: Vec<String>,
     /// Joint limits of the pose prior.
     pub limits: JointLimits,
@@ -122,6 +134,8 @@ impl Default for FitOptions {
         FitOptions {
             components: 20,
             model_samples: 2500,
+            area_sampling: true,
+            region_weights: Vec::new(),
             scan_samples: 3000,
             scan_points: 30_000,
             max_normal_angle_deg: 60.0,
@@ -129,21 +143,10 @@ impl Default for FitOptions {
             point_weight: 0.1,
             sigma: 0.01,
             scan_to_model_weight: 1.0,
-            frozen_bones: [
-                "LHipJoint",
-                "RHipJoint",
-                "LeftToeBase",
-                "RightToeBase",
-                "LeftFingerBase",
-                "RightFingerBase",
-                "LeftHandFinger1",
-                "RightHandFinger1",
-                "LThumb",
-                "RThumb",
-            ]
-            .iter()
-            .map(|s| (*s).to_string())
-            .collect(),
+            frozen_bones: ["LeftHandFinger1", "RightHandFinger1"]
+                .iter()
+                .map(|s| (*s).to_string())
+                .collect(),
             limits: JointLimits::default(),
             facings_deg: vec![0.0, 90.0, 180.0, 270.0],
             facing_iterations: 5,
@@ -307,6 +310,17 @@ fn check_options(o: &FitOptions) -> Result<(), FitError> {
             format!("{:?}", o.facings_deg),
         );
     }
+    if let Some((bone, w)) = o
+        .region_weights
+        .iter()
+        .find(|(_, w)| !(w.is_finite() && *w >= 0.0))
+    {
+        return bad(
+            format!("region_weights[{bone}]"),
+            "a finite weight ≥ 0",
+            w.to_string(),
+        );
+    }
     if o.stages.is_empty() {
         return bad("stages".into(), "at least one stage", "none".into());
     }
@@ -345,6 +359,7 @@ struct Problem<'e, 'a> {
     ev: &'e Evaluator<'a>,
     scan: ScanData,
     samples: Vec<usize>,
+    sample_weights: Vec<f64>,
     free_bones: Vec<usize>,
     limits: Vec<AxisRanges>,
     options: &'e FitOptions,
@@ -421,6 +436,7 @@ impl Problem<'_, '_> {
             let normals = vertex_normals(&positions, self.ev.model().triangles);
             let pairs = make_pairs(
                 &self.samples,
+                &self.sample_weights,
                 &positions,
                 &normals,
                 &self.scan,
@@ -559,6 +575,71 @@ impl Problem<'_, '_> {
     }
 }
 
+/// About `k` vertices evenly spaced by surface area: vertex `i` owns a
+/// third of each incident triangle's area `a_i`; with the cumulative areas
+/// `A_i = Σ_{j<i} a_j` and `A = Σ a`, vertex `i` is kept when the interval
+/// `[A_i, A_i + a_i)` holds a point `(s + ½) A / k`, `s` an integer (so a
+/// vertex larger than the spacing is kept once).
+fn area_samples(positions: &[DVec3], triangles: &[[u32; 3]], k: usize) -> Vec<usize> {
+    let mut area = vec![0.0; positions.len()];
+    for t in triangles {
+        let [a, b, c] = t.map(|i| positions[i as usize]);
+        let third = (b - a).cross(c - a).length() / 6.0;
+        for &i in t {
+            area[i as usize] += third;
+        }
+    }
+    let total: f64 = area.iter().sum();
+    if !(total > 0.0) {
+        return strided(positions.len(), k);
+    }
+    let spacing = total / k.max(1) as f64;
+    let mut kept = Vec::with_capacity(k);
+    let mut acc = 0.0;
+    for (i, a) in area.iter().enumerate() {
+        // The next sample point at or after `acc`.
+        let next = ((acc / spacing - 0.5).ceil().max(0.0) + 0.5) * spacing;
+        if next < acc + a {
+            kept.push(i);
+        }
+        acc += a;
+    }
+    kept
+}
+
+/// Per sampled vertex, the region weight of its dominant bone
+/// ([`FitOptions::region_weights`]; 1 when no listed bone is an ancestor).
+fn region_weights(ev: &Evaluator<'_>, samples: &[usize], weights: &[(String, f64)]) -> Vec<f64> {
+    if weights.is_empty() {
+        return Vec::new();
+    }
+    let enc = ev.model().encoding;
+    let names = &enc.embedding().bone_names;
+    samples
+        .iter()
+        .map(|&i| {
+            let Some(dominant) = enc
+                .weights()
+                .vertex(i)
+                .iter()
+                .max_by(|a, b| a.weight.total_cmp(&b.weight))
+                .map(|inf| inf.bone as usize)
+            else {
+                return 1.0;
+            };
+            ev.ancestors(dominant)
+                .iter()
+                .find_map(|&b| {
+                    weights
+                        .iter()
+                        .find(|(n, _)| *n == names[b])
+                        .map(|(_, w)| *w)
+                })
+                .unwrap_or(1.0)
+        })
+        .collect()
+}
+
 fn bounds(points: impl Iterator<Item = DVec3>) -> (DVec3, DVec3) {
     points.fold(
         (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
@@ -577,6 +658,29 @@ pub fn fit_body(
     scan: &PointCloud,
     options: &FitOptions,
 ) -> Result<FitResult, FitError> {
+    fit_impl(model, scan, options, None)
+}
+
+/// Like [`fit_body`] but from a given start state (world m, β in standard
+/// deviations, the β count cut or padded to [`FitOptions::components`]):
+/// no facing trials, the whole schedule runs from `start` (`facing_deg` is
+/// reported as NaN, `facing_scores` empty). For diagnostics (does the fit
+/// leave a known-good state?) and for refitting a previous result.
+pub fn fit_body_from(
+    model: &FitModel<'_>,
+    scan: &PointCloud,
+    options: &FitOptions,
+    start: &FitState,
+) -> Result<FitResult, FitError> {
+    fit_impl(model, scan, options, Some(start))
+}
+
+fn fit_impl(
+    model: &FitModel<'_>,
+    scan: &PointCloud,
+    options: &FitOptions,
+    start: Option<&FitState>,
+) -> Result<FitResult, FitError> {
     let t0 = Instant::now();
     let normals = check_scan(scan)?;
     check_options(options)?;
@@ -593,6 +697,15 @@ pub fn fit_body(
     let free_bones: Vec<usize> = (0..ev.bone_count())
         .filter(|&j| !options.frozen_bones.iter().any(|n| *n == emb.bone_names[j]))
         .collect();
+    let samples = if options.area_sampling {
+        let mean = ev.vertices(&ev.pose(&FitState {
+            pose: emb.canonical_pose(),
+            beta: vec![0.0; ev.components()],
+        })?);
+        area_samples(&mean, model.triangles, options.model_samples)
+    } else {
+        strided(ev.vertex_count(), options.model_samples)
+    };
     let problem = Problem {
         ev: &ev,
         scan: ScanData {
@@ -601,7 +714,8 @@ pub fn fit_body(
             tree,
             samples: samples_scan,
         },
-        samples: strided(ev.vertex_count(), options.model_samples),
+        sample_weights: region_weights(&ev, &samples, &options.region_weights),
+        samples,
         free_bones,
         limits: options.limits.resolve(&emb.bone_names),
         options,
@@ -617,7 +731,19 @@ pub fn fit_body(
     };
     let mut best: Option<(f64, f64, FitState)> = None;
     let mut facing_scores = Vec::new();
-    for &facing in &options.facings_deg {
+    if let Some(s) = start {
+        let mut beta = s.beta.clone();
+        beta.resize(ev.components(), 0.0);
+        best = Some((
+            f64::NAN,
+            f64::NAN,
+            FitState {
+                pose: s.pose.clone(),
+                beta,
+            },
+        ));
+    }
+    for &facing in options.facings_deg.iter().filter(|_| start.is_none()) {
         let mut state = problem.initial_state(facing)?;
         problem.run_stage(&mut state, &trial)?;
         let score = problem.facing_score(&state)?;
