@@ -355,8 +355,8 @@ fn every_jacobian_block_matches_central_differences() {
 /// Guards, not bars (measured values with margin; `docs/fit.md`): mean and
 /// 95th percentile per-vertex error (mm) of the fitted scan-pose mesh
 /// against the ground truth, for the dense noisy cloud of a held-out body.
-const GUARD_DENSE_MEAN_MM: f64 = 8.0;
-const GUARD_DENSE_P95_MM: f64 = 20.0;
+const GUARD_DENSE_MEAN_MM: f64 = 6.5;
+const GUARD_DENSE_P95_MM: f64 = 22.0;
 
 /// A held-out person (fixture population, not the training seed) posed in
 /// its relaxed pose by the 163-bone rig with DQS, sampled densely with
@@ -430,11 +430,12 @@ fn one_person_in_two_poses_gives_the_same_canonical_body() {
 
 /// The bar for the 640×480 demo session: mean < 6 mm, p95 < 15 mm
 /// per vertex against `ground_truth/body.ply`. Guards: what this test model
-/// reaches (measured, with margin; `docs/fit.md`).
+/// reaches (measured 7.52 / 14.43 mm, with margin; `docs/fit.md`): the p95
+/// bar is met, the mean bar not yet.
 const DEMO_BAR_MEAN_MM: f64 = 6.0;
 const DEMO_BAR_P95_MM: f64 = 15.0;
-const GUARD_DEMO_MEAN_MM: f64 = 13.0;
-const GUARD_DEMO_P95_MM: f64 = 36.0;
+const GUARD_DEMO_MEAN_MM: f64 = 9.0;
+const GUARD_DEMO_P95_MM: f64 = 17.0;
 
 #[test]
 fn fits_the_demo_session_merged_by_the_pipeline() {
@@ -798,8 +799,8 @@ fn decompose_demo_error() {
         .extend(["LHipJoint".to_string(), "RHipJoint".to_string()]);
     variants.push(("new default but hip links frozen".into(), v));
     let mut v = o.clone();
-    v.scan_to_model_weight = 2.0;
-    variants.push(("new default, scan→model 2".into(), v));
+    v.scan_to_model_weight = 1.0;
+    variants.push(("new default, scan→model 1".into(), v));
     let mut v = o.clone();
     v.region_weights = vec![("LeftHand".into(), 0.5), ("RightHand".into(), 0.5)];
     variants.push(("new default, hands weight 0.5".into(), v));

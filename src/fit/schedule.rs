@@ -142,7 +142,7 @@ impl Default for FitOptions {
             kernel_factor: 1.0,
             point_weight: 0.1,
             sigma: 0.01,
-            scan_to_model_weight: 1.0,
+            scan_to_model_weight: 2.0,
             frozen_bones: ["LeftHandFinger1", "RightHandFinger1"]
                 .iter()
                 .map(|s| (*s).to_string())
