@@ -590,7 +590,7 @@ fn area_samples(positions: &[DVec3], triangles: &[[u32; 3]], k: usize) -> Vec<us
         }
     }
     let total: f64 = area.iter().sum();
-    if !(total > 0.0) {
+    if !total.is_finite() || total <= 0.0 {
         return strided(positions.len(), k);
     }
     let spacing = total / k.max(1) as f64;
