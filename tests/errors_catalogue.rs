@@ -299,6 +299,25 @@ property float y\nproperty float z\nend_header\n"
             run(&["session", "purge", "--yes", "trip"], d)
         },
     ),
+    (
+        "…session.json: field `rig.cameras[0].width` is 160; expected 640 as in the rig file … (a session must be recorded with the same cameras)",
+        |d| {
+            let s = root().join("fixtures/sessions/tiny");
+            let rig = root().join("calib/booth6.json");
+            run(
+                &[
+                    "calib",
+                    "refine",
+                    s.to_str().unwrap(),
+                    "--rig",
+                    rig.to_str().unwrap(),
+                    "--out",
+                    "o.json",
+                ],
+                d,
+            )
+        },
+    ),
     ("shot: …: shot 5: the session has 2 shot(s)", |d| {
         let s = root().join("fixtures/sessions/tiny");
         run(

@@ -326,6 +326,26 @@ enum CalibCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Refine the rig's extrinsics from recorded sessions (one joint
+    /// multi-view ICP over all of them); writes OUT only when every camera's
+    /// evidence suffices, else says why per camera and exits 1.
+    Refine {
+        /// Session folders (recorded with the same cameras as --rig).
+        #[arg(required = true)]
+        sessions: Vec<PathBuf>,
+        /// The rig file to refine.
+        #[arg(long)]
+        rig: PathBuf,
+        /// The refined rig file to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// The camera held still (default: the rig's first camera).
+        #[arg(long)]
+        fixed: Option<u16>,
+        /// Print the report as JSON on stdout instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 /// A failed command: the error to print and its class (the exit code).
@@ -366,6 +386,16 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
         Command::Calib {
             command: CalibCommand::Check { file, json },
         } => calib::check(&file, json),
+        Command::Calib {
+            command:
+                CalibCommand::Refine {
+                    sessions,
+                    rig,
+                    out,
+                    fixed,
+                    json,
+                },
+        } => calib::refine(&sessions, &rig, &out, fixed, json),
         Command::Merge {
             session,
             out,

@@ -13,6 +13,9 @@
 //! - [`multiview`]: all cameras but one refined together against each other
 //!   (one stacked 6(N−1) Gauss-Newton system per iteration), and the
 //!   session/rig entry points that process every view and merge them.
+//! - [`rig_refine`]: `scanbooth calib refine`: a rig's extrinsics refined
+//!   from recorded sessions (one joint solve over every shot), with the
+//!   evidence thresholds that refuse a weak result (docs/calibration.md).
 //! - [`larap`]: lattice-based as-rigid-as-possible non-rigid ICP (paper
 //!   §2.1; docs/larap.md).
 //! - [`articulated`]: articulated ICP posing the template's skeleton (and
@@ -27,6 +30,7 @@ pub mod icp;
 pub mod larap;
 pub mod multiview;
 mod occupancy;
+pub mod rig_refine;
 pub mod robust;
 
 pub use icp::{
@@ -35,7 +39,8 @@ pub use icp::{
 };
 pub use multiview::{
     AlignmentStats, CameraReport, MergeOutput, MergeReport, MultiviewOptions, MultiviewResult,
-    Objective, View, merge_session, merge_shot, refine_views,
+    Objective, RigCameraEvidence, RigRefinement, View, merge_session, merge_shot, refine_rig,
+    refine_views,
 };
 pub use robust::Kernel;
 
@@ -91,6 +96,18 @@ pub enum RegisterError {
     DuplicateCamera {
         /// The camera id.
         camera: u16,
+    },
+    /// A camera's views in different shots of a joint refinement were
+    /// placed with different poses (one correction per camera needs one
+    /// input pose).
+    #[error(
+        "camera {camera}: its view in shot {shot} has another camera_to_world than in an earlier shot; expected the same calibrated pose in every shot"
+    )]
+    InconsistentPose {
+        /// The camera id.
+        camera: u16,
+        /// The shot (index into the shots given) that differs.
+        shot: usize,
     },
     /// The number of depth images does not match the rig.
     #[error(

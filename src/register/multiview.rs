@@ -34,6 +34,7 @@ use crate::io::session::Session;
 use nalgebra::DMatrix;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 
 /// One camera's view: its points in world, as placed by `camera_to_world`.
 #[derive(Debug, Clone, PartialEq)]
@@ -326,34 +327,25 @@ impl Problem<'_> {
     }
 
     fn stats(&self, eqs: &[NormalEquations], distance: f64, min: usize) -> AlignmentStats {
+        self.sums(eqs, min).stats(distance)
+    }
+
+    /// Inliers, considered points and Σ squared distances over the ordered
+    /// pairs with at least `min` inliers (considered: over every pair).
+    fn sums(&self, eqs: &[NormalEquations], min: usize) -> Sums {
         let n = self.views.len();
-        let mut inliers = 0;
-        let mut considered = 0;
-        let mut sum = 0.0;
+        let mut sums = Sums::default();
         for (ab, e) in eqs.iter().enumerate() {
             if ab / n == ab % n {
                 continue;
             }
-            considered += e.considered;
+            sums.considered += e.considered;
             if e.inliers >= min {
-                inliers += e.inliers;
-                sum += e.sum_dist_sq;
+                sums.inliers += e.inliers;
+                sums.sum_dist_sq += e.sum_dist_sq;
             }
         }
-        AlignmentStats {
-            max_distance_mm: distance * 1000.0,
-            fitness: if considered == 0 {
-                0.0
-            } else {
-                inliers as f64 / considered as f64
-            },
-            inlier_rmse_mm: if inliers == 0 {
-                0.0
-            } else {
-                (sum / inliers as f64).sqrt() * 1000.0
-            },
-            correspondences: inliers,
-        }
+        sums
     }
 
     /// Fraction of view `a`'s sampled points with an inlier in any other view.
@@ -392,32 +384,48 @@ impl Problem<'_> {
     }
 }
 
-/// Refines the views' poses jointly with camera `fixed` held still (module
-/// docs). Errors: no views, a view without normals or points, duplicate
-/// cameras, an unknown fixed camera, or invalid options. Non-overlapping or
-/// degenerate configurations come back as a [`Termination`].
-pub fn refine_views(
-    views: &[View],
-    fixed: u16,
-    options: &MultiviewOptions,
-) -> Result<MultiviewResult, RegisterError> {
-    options.validate()?;
-    let ids: Vec<u16> = views.iter().map(|v| v.camera).collect();
-    for (k, id) in ids.iter().enumerate() {
-        if ids[..k].contains(id) {
-            return Err(RegisterError::DuplicateCamera { camera: *id });
+/// Running totals behind [`AlignmentStats`].
+#[derive(Debug, Clone, Copy, Default)]
+struct Sums {
+    inliers: usize,
+    considered: usize,
+    sum_dist_sq: f64,
+}
+
+impl Sums {
+    fn add(&mut self, other: Sums) {
+        self.inliers += other.inliers;
+        self.considered += other.considered;
+        self.sum_dist_sq += other.sum_dist_sq;
+    }
+
+    fn stats(&self, distance: f64) -> AlignmentStats {
+        AlignmentStats {
+            max_distance_mm: distance * 1000.0,
+            fitness: if self.considered == 0 {
+                0.0
+            } else {
+                self.inliers as f64 / self.considered as f64
+            },
+            inlier_rmse_mm: if self.inliers == 0 {
+                0.0
+            } else {
+                (self.sum_dist_sq / self.inliers as f64).sqrt() * 1000.0
+            },
+            correspondences: self.inliers,
         }
     }
-    let Some(fixed_index) = ids.iter().position(|&c| c == fixed) else {
-        return Err(RegisterError::UnknownFixedCamera {
-            camera: fixed,
-            available: ids,
-        });
-    };
-    let smoothed: Vec<View>;
-    let input = views;
-    let views: &[View] = if options.normal_radius > 0.0 || options.max_incidence_deg < 90.0 {
-        smoothed = views
+}
+
+/// The views as the refinement uses them: neighbourhood normals (and the
+/// denoised surface) when `normal_radius > 0`, grazing points dropped when
+/// `max_incidence_deg < 90`; borrowed unchanged otherwise.
+fn prepare_views<'a>(views: &'a [View], options: &MultiviewOptions) -> Cow<'a, [View]> {
+    if !(options.normal_radius > 0.0 || options.max_incidence_deg < 90.0) {
+        return Cow::Borrowed(views);
+    }
+    Cow::Owned(
+        views
             .iter()
             .map(|v| {
                 let cloud = if options.normal_radius > 0.0 {
@@ -438,16 +446,20 @@ pub fn refine_views(
                     ..v.clone()
                 }
             })
-            .collect();
-        &smoothed
-    } else {
-        views
-    };
+            .collect(),
+    )
+}
+
+/// One shot's (prepared) views: kd-trees, strides and covariances.
+fn build_problem<'a>(
+    views: &'a [View],
+    options: &MultiviewOptions,
+) -> Result<Problem<'a>, RegisterError> {
     let targets = views
         .iter()
         .map(|v| IcpTarget::new(&v.points_world, &format!("camera {}", v.camera)))
         .collect::<Result<Vec<_>, _>>()?;
-    let problem = Problem {
+    Ok(Problem {
         views,
         targets,
         strides: views
@@ -482,28 +494,119 @@ pub fn refine_views(
                 })
                 .collect()
         }),
-    };
-    let n = views.len();
-    // Free unknowns: every view but the fixed one, in order.
-    let slot: Vec<Option<usize>> = (0..n)
-        .map(|c| match c.cmp(&fixed_index) {
+    })
+}
+
+/// One shot of a joint problem: its views and, per view, the index of the
+/// camera (unknown) it belongs to.
+struct Shot<'a> {
+    problem: Problem<'a>,
+    cameras: Vec<usize>,
+}
+
+impl Shot<'_> {
+    /// The shot's views' corrections, picked from the cameras' `deltas`.
+    fn local(&self, deltas: &[RigidTransform]) -> Vec<RigidTransform> {
+        self.cameras.iter().map(|&c| deltas[c]).collect()
+    }
+
+    fn equations(
+        &self,
+        deltas: &[RigidTransform],
+        distance: f64,
+        kernel: &Kernel,
+    ) -> Vec<NormalEquations> {
+        self.problem
+            .pair_equations(&self.local(deltas), distance, kernel)
+    }
+}
+
+/// Overall statistics of every shot's pair equations.
+fn joint_stats(
+    shots: &[Shot<'_>],
+    eqs: &[Vec<NormalEquations>],
+    distance: f64,
+    min: usize,
+) -> AlignmentStats {
+    let mut sums = Sums::default();
+    for (shot, e) in shots.iter().zip(eqs) {
+        sums.add(shot.problem.sums(e, min));
+    }
+    sums.stats(distance)
+}
+
+/// The outcome of the joint Gauss-Newton iterations.
+struct JointOutcome {
+    /// Per camera: the correction applied on the left in world.
+    deltas: Vec<RigidTransform>,
+    iterations: usize,
+    termination: Termination,
+}
+
+/// Adds every contributing pair of `eqs` (one shot, cameras `cameras`) to
+/// the joint system `h`, `g` over the free cameras' `slot`s, marking the
+/// cameras that took part in `constrained`.
+fn accumulate(
+    eqs: &[NormalEquations],
+    cameras: &[usize],
+    slot: &[Option<usize>],
+    min: usize,
+    h: &mut DMatrix<f64>,
+    g: &mut [f64],
+    constrained: &mut [bool],
+) {
+    let m = cameras.len();
+    for (ab, e) in eqs.iter().enumerate() {
+        if ab / m == ab % m || e.inliers < min {
+            continue;
+        }
+        let (a, b) = (cameras[ab / m], cameras[ab % m]);
+        constrained[a] = true;
+        constrained[b] = true;
+        for (view, sign) in [(a, 1.0), (b, -1.0)] {
+            if let Some(s) = slot[view] {
+                for i in 0..6 {
+                    g[6 * s + i] -= sign * e.jtr[i];
+                    for j in 0..6 {
+                        h[(6 * s + i, 6 * s + j)] += e.jtj[i][j];
+                    }
+                }
+            }
+        }
+        if let (Some(sa), Some(sb)) = (slot[a], slot[b]) {
+            for i in 0..6 {
+                for j in 0..6 {
+                    h[(6 * sa + i, 6 * sb + j)] -= e.jtj[i][j];
+                    h[(6 * sb + i, 6 * sa + j)] -= e.jtj[i][j];
+                }
+            }
+        }
+    }
+}
+
+/// Free unknowns: every camera but the fixed one, in order.
+fn free_slots(n: usize, fixed: usize) -> Vec<Option<usize>> {
+    (0..n)
+        .map(|c| match c.cmp(&fixed) {
             std::cmp::Ordering::Less => Some(c),
             std::cmp::Ordering::Equal => None,
             std::cmp::Ordering::Greater => Some(c - 1),
         })
-        .collect();
+        .collect()
+}
+
+/// The coarse-to-fine Gauss-Newton iterations over `n` cameras (camera
+/// `fixed` held still), every shot's pairs summed into one 6(n−1) system.
+fn solve_joint(
+    shots: &[Shot<'_>],
+    n: usize,
+    fixed: usize,
+    options: &MultiviewOptions,
+) -> JointOutcome {
+    let slot = free_slots(n, fixed);
     let dim = 6 * (n - 1);
     let min = options.min_correspondences;
-    let last_stage = options.stages[options.stages.len() - 1];
-    let final_distance = last_stage.max_correspondence_distance;
-    let identity = vec![RigidTransform::IDENTITY; n];
-    let before = problem.stats(
-        &problem.pair_equations(&identity, final_distance, &last_stage.kernel),
-        final_distance,
-        min,
-    );
-
-    let mut deltas = identity;
+    let mut deltas = vec![RigidTransform::IDENTITY; n];
     let mut iterations = 0;
     let mut termination = if dim == 0 {
         Termination::Converged
@@ -512,45 +615,36 @@ pub fn refine_views(
     };
     'stages: for stage in options.stages.iter().filter(|_| dim > 0) {
         let d = stage.max_correspondence_distance;
-        let mut eqs = problem.pair_equations(&deltas, d, &stage.kernel);
-        let mut prev = problem.stats(&eqs, d, min);
+        let equations = |deltas: &[RigidTransform]| -> Vec<Vec<NormalEquations>> {
+            shots
+                .iter()
+                .map(|s| s.equations(deltas, d, &stage.kernel))
+                .collect()
+        };
+        let mut eqs = equations(&deltas);
+        let mut prev = joint_stats(shots, &eqs, d, min);
         termination = Termination::MaxIterations;
         for _ in 0..stage.max_iterations {
             let mut h = DMatrix::<f64>::zeros(dim, dim);
             let mut g = vec![0.0; dim];
             let mut constrained = vec![false; n];
-            for (ab, e) in eqs.iter().enumerate() {
-                let (a, b) = (ab / n, ab % n);
-                if a == b || e.inliers < min {
-                    continue;
-                }
-                constrained[a] = true;
-                constrained[b] = true;
-                for (view, sign) in [(a, 1.0), (b, -1.0)] {
-                    if let Some(s) = slot[view] {
-                        for i in 0..6 {
-                            g[6 * s + i] -= sign * e.jtr[i];
-                            for j in 0..6 {
-                                h[(6 * s + i, 6 * s + j)] += e.jtj[i][j];
-                            }
-                        }
-                    }
-                }
-                if let (Some(sa), Some(sb)) = (slot[a], slot[b]) {
-                    for i in 0..6 {
-                        for j in 0..6 {
-                            h[(6 * sa + i, 6 * sb + j)] -= e.jtj[i][j];
-                            h[(6 * sb + i, 6 * sa + j)] -= e.jtj[i][j];
-                        }
-                    }
-                }
+            for (shot, e) in shots.iter().zip(&eqs) {
+                accumulate(
+                    e,
+                    &shot.cameras,
+                    &slot,
+                    min,
+                    &mut h,
+                    &mut g,
+                    &mut constrained,
+                );
             }
             let free_constrained = (0..n).filter(|&c| slot[c].is_some() && constrained[c]);
             if free_constrained.count() == 0 {
                 termination = Termination::TooFewCorrespondences;
                 break 'stages;
             }
-            // A view with no overlapping pair stays where it is this
+            // A camera with no overlapping pair stays where it is this
             // iteration: its block becomes the identity with a zero
             // right-hand side (ξ = 0), scaled like the others.
             let scale = h.diagonal().max().max(1.0);
@@ -575,8 +669,8 @@ pub fn refine_views(
                 }
             }
             iterations += 1;
-            eqs = problem.pair_equations(&deltas, d, &stage.kernel);
-            let cur = problem.stats(&eqs, d, min);
+            eqs = equations(&deltas);
+            let cur = joint_stats(shots, &eqs, d, min);
             if small
                 || relative_change_small(
                     (prev.fitness, prev.inlier_rmse_mm),
@@ -591,7 +685,59 @@ pub fn refine_views(
             prev = cur;
         }
     }
+    JointOutcome {
+        deltas,
+        iterations,
+        termination,
+    }
+}
 
+/// Refines the views' poses jointly with camera `fixed` held still (module
+/// docs). Errors: no views, a view without normals or points, duplicate
+/// cameras, an unknown fixed camera, or invalid options. Non-overlapping or
+/// degenerate configurations come back as a [`Termination`].
+pub fn refine_views(
+    views: &[View],
+    fixed: u16,
+    options: &MultiviewOptions,
+) -> Result<MultiviewResult, RegisterError> {
+    options.validate()?;
+    let ids: Vec<u16> = views.iter().map(|v| v.camera).collect();
+    for (k, id) in ids.iter().enumerate() {
+        if ids[..k].contains(id) {
+            return Err(RegisterError::DuplicateCamera { camera: *id });
+        }
+    }
+    let Some(fixed_index) = ids.iter().position(|&c| c == fixed) else {
+        return Err(RegisterError::UnknownFixedCamera {
+            camera: fixed,
+            available: ids,
+        });
+    };
+    let input = views;
+    let prepared = prepare_views(views, options);
+    let views: &[View] = &prepared;
+    let problem = build_problem(views, options)?;
+    let n = views.len();
+    let min = options.min_correspondences;
+    let last_stage = options.stages[options.stages.len() - 1];
+    let final_distance = last_stage.max_correspondence_distance;
+    let identity = vec![RigidTransform::IDENTITY; n];
+    let before = problem.stats(
+        &problem.pair_equations(&identity, final_distance, &last_stage.kernel),
+        final_distance,
+        min,
+    );
+    let shots = [Shot {
+        problem,
+        cameras: (0..n).collect(),
+    }];
+    let JointOutcome {
+        deltas,
+        iterations,
+        termination,
+    } = solve_joint(&shots, n, fixed_index, options);
+    let [Shot { problem, .. }] = shots;
     let final_eqs = problem.pair_equations(&deltas, final_distance, &last_stage.kernel);
     let after = problem.stats(&final_eqs, final_distance, min);
     let camera_to_world: Vec<RigidTransform> = views
@@ -640,6 +786,314 @@ pub fn refine_views(
         termination,
         before,
         after,
+    })
+}
+
+/// One camera's evidence in a joint refinement of a rig over several shots
+/// ([`refine_rig`]). Poses in metres and radians; the 6×6 matrices are in
+/// the camera-centre coordinates (ωx ωy ωz in rad, vx vy vz in m): a small
+/// correction rotates the camera by ω about its own (corrected) centre and
+/// moves that centre by v, both in the world frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RigCameraEvidence {
+    /// Camera id.
+    pub camera: u16,
+    /// Whether this is the fixed (gauge) camera.
+    pub fixed: bool,
+    /// Shots in which the camera has a view.
+    pub shots: usize,
+    /// Points of all its views (after the refinement's preparation:
+    /// neighbourhood normals, incidence filter).
+    pub points: usize,
+    /// The correction Δ applied on the left in world.
+    pub correction: RigidTransform,
+    /// The corrected `camera_to_world` = Δ ∘ input pose.
+    pub camera_to_world: RigidTransform,
+    /// Fraction of the camera's sampled points (over all its shots) with an
+    /// inlier in another view of the same shot (final poses, last stage's
+    /// distance).
+    pub overlap_fraction: f64,
+    /// Inlier correspondences of the ordered pairs the camera is in, either
+    /// way, input poses (last stage's distance; every pair, also those below
+    /// `min_correspondences`).
+    pub inliers_before: usize,
+    /// The same at the corrected poses.
+    pub inliers_after: usize,
+    /// RMS point-to-point distance of those inliers at the input poses (m).
+    pub rmse_before_m: f64,
+    /// The same at the corrected poses (m).
+    pub rmse_after_m: f64,
+    /// Σ w·JᵀJ of the contributing pairs the camera is in (final poses,
+    /// last stage's kernel and distance): the camera's diagonal block of
+    /// the joint system, the others held still. A direction of motion it
+    /// does not constrain (a plane sliding in itself, a sphere turning
+    /// about its centre) has a (near) zero eigenvalue.
+    pub information_centre: [[f64; 6]; 6],
+    /// Marginal covariance of the camera's pose (the joint system's inverse
+    /// block, every other free camera marginalised), scaled by the
+    /// residual variance `σ²` ([`RigRefinement::residual_sigma_m`]); `None`
+    /// for the fixed camera or when the joint system is singular. A formal
+    /// figure: neighbouring points' errors are correlated, so it is
+    /// optimistic in absolute terms but shrinks as evidence is added.
+    pub covariance_centre: Option<[[f64; 6]; 6]>,
+}
+
+/// The outcome of [`refine_rig`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct RigRefinement {
+    /// Per camera, in order of first appearance over the shots.
+    pub cameras: Vec<RigCameraEvidence>,
+    /// Gauss-Newton iterations over all stages.
+    pub iterations: usize,
+    /// Why it stopped.
+    pub termination: Termination,
+    /// Agreement of the input poses, over every shot's pairs.
+    pub before: AlignmentStats,
+    /// Agreement of the corrected poses.
+    pub after: AlignmentStats,
+    /// √(Σ d² / (m − 6(N−1))) over the m inlier correspondences of the
+    /// final contributing pairs (point-to-point distances d, m): the
+    /// residual scale of the covariances.
+    pub residual_sigma_m: f64,
+}
+
+/// `[[I, 0], [[c]×, I]]`: maps camera-centre coordinates (ω, v) of a small
+/// left update to the world-origin ones (ω, t = v + c × ω).
+fn centre_to_origin(c: glam::DVec3) -> nalgebra::Matrix6<f64> {
+    let mut t = nalgebra::Matrix6::<f64>::identity();
+    let cross = [[0.0, -c.z, c.y], [c.z, 0.0, -c.x], [-c.y, c.x, 0.0]];
+    for i in 0..3 {
+        for j in 0..3 {
+            t[(3 + i, j)] = cross[i][j];
+        }
+    }
+    t
+}
+
+fn to_array6(m: &nalgebra::Matrix6<f64>) -> [[f64; 6]; 6] {
+    let mut out = [[0.0; 6]; 6];
+    for (i, row) in out.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = m[(i, j)];
+        }
+    }
+    out
+}
+
+/// Refines a rig's extrinsics from several shots at once: the cameras do
+/// not move between shots (the person does), so each camera has one
+/// correction shared by all its views, and every shot's view pairs add
+/// their normal equations to one joint 6(N−1) system per iteration (N:
+/// cameras over all shots; camera `fixed` held still). A camera may be
+/// missing from some shots; pairs are only formed within a shot. Same
+/// schedule, kernels, pruning and convergence as [`refine_views`], which is
+/// the one-shot case.
+///
+/// Errors: no shot, an empty shot, duplicate cameras within a shot, a
+/// camera whose `camera_to_world` differs between shots, an unknown fixed
+/// camera, a view without points or normals, or invalid options. A
+/// non-overlapping or degenerate configuration comes back as a
+/// [`Termination`] and in the per-camera evidence.
+pub fn refine_rig(
+    views_per_shot: &[Vec<View>],
+    fixed: u16,
+    options: &MultiviewOptions,
+) -> Result<RigRefinement, RegisterError> {
+    options.validate()?;
+    let mut ids: Vec<u16> = Vec::new();
+    let mut poses: Vec<RigidTransform> = Vec::new();
+    for (shot, views) in views_per_shot.iter().enumerate() {
+        if views.is_empty() {
+            return Err(RegisterError::EmptyCloud {
+                cloud: format!("shot {shot} (no view)"),
+            });
+        }
+        for (k, v) in views.iter().enumerate() {
+            if views[..k].iter().any(|w| w.camera == v.camera) {
+                return Err(RegisterError::DuplicateCamera { camera: v.camera });
+            }
+            match ids.iter().position(|&c| c == v.camera) {
+                Some(c) => {
+                    let (a, b) = (poses[c].to_rows(), v.camera_to_world.to_rows());
+                    let differs = a
+                        .iter()
+                        .flatten()
+                        .zip(b.iter().flatten())
+                        .any(|(x, y)| (x - y).abs() > 1e-12);
+                    if differs {
+                        return Err(RegisterError::InconsistentPose {
+                            camera: v.camera,
+                            shot,
+                        });
+                    }
+                }
+                None => {
+                    ids.push(v.camera);
+                    poses.push(v.camera_to_world);
+                }
+            }
+        }
+    }
+    let Some(fixed_index) = ids.iter().position(|&c| c == fixed) else {
+        return Err(RegisterError::UnknownFixedCamera {
+            camera: fixed,
+            available: ids,
+        });
+    };
+    let prepared: Vec<Cow<'_, [View]>> = views_per_shot
+        .iter()
+        .map(|v| prepare_views(v, options))
+        .collect();
+    let shots = prepared
+        .iter()
+        .map(|views| {
+            Ok(Shot {
+                problem: build_problem(views, options)?,
+                cameras: views
+                    .iter()
+                    .map(|v| ids.iter().position(|&c| c == v.camera).unwrap_or(0))
+                    .collect(),
+            })
+        })
+        .collect::<Result<Vec<_>, RegisterError>>()?;
+    let n = ids.len();
+    let min = options.min_correspondences;
+    let last_stage = options.stages[options.stages.len() - 1];
+    let final_distance = last_stage.max_correspondence_distance;
+    let equations_at = |deltas: &[RigidTransform]| -> Vec<Vec<NormalEquations>> {
+        shots
+            .iter()
+            .map(|s| s.equations(deltas, final_distance, &last_stage.kernel))
+            .collect()
+    };
+    let identity = vec![RigidTransform::IDENTITY; n];
+    let before_eqs = equations_at(&identity);
+    let before = joint_stats(&shots, &before_eqs, final_distance, min);
+    let JointOutcome {
+        deltas,
+        iterations,
+        termination,
+    } = solve_joint(&shots, n, fixed_index, options);
+    let final_eqs = equations_at(&deltas);
+    let after = joint_stats(&shots, &final_eqs, final_distance, min);
+
+    // The joint system at the final poses, for the covariances.
+    let slot = free_slots(n, fixed_index);
+    let dim = 6 * (n - 1);
+    let mut h = DMatrix::<f64>::zeros(dim, dim);
+    let mut g = vec![0.0; dim];
+    let mut constrained = vec![false; n];
+    for (shot, e) in shots.iter().zip(&final_eqs) {
+        accumulate(
+            e,
+            &shot.cameras,
+            &slot,
+            min,
+            &mut h,
+            &mut g,
+            &mut constrained,
+        );
+    }
+    let dof = (after.correspondences as f64 - dim as f64).max(1.0);
+    let sigma_sq = if after.correspondences == 0 {
+        0.0
+    } else {
+        (after.inlier_rmse_mm / 1000.0).powi(2) * after.correspondences as f64 / dof
+    };
+    let inverse = if dim > 0 && constrained.iter().all(|&c| c) {
+        h.clone().cholesky().map(|c| c.inverse())
+    } else {
+        None
+    };
+
+    // Per camera: pair sums either way, information and covariance blocks.
+    let mut cameras = Vec::with_capacity(n);
+    for c in 0..n {
+        let mut shots_in = 0;
+        let mut points = 0;
+        let mut sampled_weight = 0.0;
+        let mut overlap_sum = 0.0;
+        let mut before_sums = Sums::default();
+        let mut after_sums = Sums::default();
+        let mut info = nalgebra::Matrix6::<f64>::zeros();
+        for ((shot, be), fe) in shots.iter().zip(&before_eqs).zip(&final_eqs) {
+            let m = shot.cameras.len();
+            let Some(local) = shot.cameras.iter().position(|&k| k == c) else {
+                continue;
+            };
+            shots_in += 1;
+            let len = shot.problem.views[local].points_world.len();
+            points += len;
+            let weight = len.div_ceil(shot.problem.strides[local]) as f64;
+            overlap_sum += weight
+                * shot
+                    .problem
+                    .overlap(local, &shot.local(&deltas), final_distance);
+            sampled_weight += weight;
+            for other in (0..m).filter(|&o| o != local) {
+                for ab in [local * m + other, other * m + local] {
+                    for (sums, e) in [(&mut before_sums, &be[ab]), (&mut after_sums, &fe[ab])] {
+                        sums.inliers += e.inliers;
+                        sums.sum_dist_sq += e.sum_dist_sq;
+                    }
+                    let e = &fe[ab];
+                    if e.inliers >= min {
+                        for i in 0..6 {
+                            for j in 0..6 {
+                                info[(i, j)] += e.jtj[i][j];
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let correction = deltas[c];
+        let camera_to_world = correction.compose(&poses[c]);
+        let t = centre_to_origin(camera_to_world.translation);
+        let info_centre = t.transpose() * info * t;
+        let covariance_centre = match (slot[c], &inverse) {
+            (Some(s), Some(inv)) => {
+                let block: nalgebra::Matrix6<f64> =
+                    inv.fixed_view::<6, 6>(6 * s, 6 * s).into_owned() * sigma_sq;
+                let t_inv = centre_to_origin(-camera_to_world.translation);
+                Some(to_array6(&(t_inv * block * t_inv.transpose())))
+            }
+            _ => None,
+        };
+        let rmse = |s: &Sums| {
+            if s.inliers == 0 {
+                0.0
+            } else {
+                (s.sum_dist_sq / s.inliers as f64).sqrt()
+            }
+        };
+        cameras.push(RigCameraEvidence {
+            camera: ids[c],
+            fixed: c == fixed_index,
+            shots: shots_in,
+            points,
+            correction,
+            camera_to_world,
+            overlap_fraction: if sampled_weight > 0.0 {
+                overlap_sum / sampled_weight
+            } else {
+                0.0
+            },
+            inliers_before: before_sums.inliers,
+            inliers_after: after_sums.inliers,
+            rmse_before_m: rmse(&before_sums),
+            rmse_after_m: rmse(&after_sums),
+            information_centre: to_array6(&info_centre),
+            covariance_centre,
+        });
+    }
+    Ok(RigRefinement {
+        cameras,
+        iterations,
+        termination,
+        before,
+        after,
+        residual_sigma_m: sigma_sq.sqrt(),
     })
 }
 
