@@ -42,6 +42,7 @@ pub mod io;
 pub mod measure;
 pub mod model;
 pub mod pipeline;
+pub mod quality;
 pub mod register;
 pub mod render;
 pub mod replay;

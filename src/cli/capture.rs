@@ -174,11 +174,40 @@ pub fn run(args: CaptureArgs<'_>) -> Result<ExitCode, CliError> {
         &mut ConcatMerge,
         &mut NullSink,
     )?;
+    // The gate runs only now: every frame is on disk first.
+    let quality = gate_last_shots(args.out);
     if args.json {
-        print_json(&report)?;
+        let mut value = serde_json::to_value(&report).map_err(|e| CliError {
+            error: e.into(),
+            class: ErrorClass::Runtime,
+        })?;
+        if let serde_json::Value::Object(map) = &mut value {
+            map.insert(
+                "quality".into(),
+                match &quality {
+                    Ok((_, q)) => serde_json::to_value(q).unwrap_or(serde_json::Value::Null),
+                    Err(_) => serde_json::Value::Null,
+                },
+            );
+        }
+        print_json(&value)?;
     } else {
         println!("{report}");
     }
+    match &quality {
+        Ok((shots, q)) => {
+            if !args.json {
+                println!("quality gate on {shots}:");
+                super::replay::print_quality_report(q);
+            } else {
+                eprintln!("capture: {}", q.verdict_line());
+            }
+        }
+        Err(e) => eprintln!("capture: quality gate not run: {e}"),
+    }
+    // A failed gate is not an error of the tool (docs/quality.md): the
+    // exit code says whether the capture worked, the verdict line whether
+    // to retake.
     Ok(match report.status {
         SessionStatus::Complete | SessionStatus::Interrupted { .. } => ExitCode::SUCCESS,
         SessionStatus::Recording | SessionStatus::Failed { .. } => ExitCode::from(1),
@@ -202,4 +231,39 @@ fn live_source(_rig: &Rig, _faults: &[Fault]) -> Result<Box<dyn FrameSource>, Cl
     Err(bad_input(
         "live capture needs the `live` feature; use --simulate BODY or --seed S".to_string(),
     ))
+}
+
+/// The capture quality gate on the last persisted shot, with the one before
+/// it (if any) for "standing still": which shots, and the report.
+fn gate_last_shots(dir: &Path) -> Result<(String, scanbooth::quality::QualityReport), String> {
+    use scanbooth::io::session::Session;
+    use scanbooth::quality::{QualityOptions, check_session_shot};
+    use scanbooth::register::multiview::merge_session_available;
+    let session = Session::open_unverified(dir).map_err(|e| e.to_string())?;
+    let Some(last) = session.shot_count().checked_sub(1) else {
+        return Err("no shot was persisted".into());
+    };
+    let fixed = session.manifest().rig.cameras.first().map_or(0, |c| c.id);
+    let merged = merge_session_available(
+        &session,
+        last,
+        &Default::default(),
+        &Default::default(),
+        fixed,
+    )
+    .map_err(|e| format!("merging shot {last}: {e}"))?;
+    let previous = last.checked_sub(1);
+    let report = check_session_shot(
+        &session,
+        last,
+        previous,
+        &merged.output.cloud,
+        &QualityOptions::default(),
+    )
+    .map_err(|e| e.to_string())?;
+    let shots = match previous {
+        Some(p) => format!("shot {last} (still: against shot {p})"),
+        None => format!("shot {last}"),
+    };
+    Ok((shots, report))
 }

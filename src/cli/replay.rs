@@ -87,8 +87,34 @@ fn print_summary(report: &BodyReport, out: &Path) {
         "time: merge {:.0} ms, fit {:.0} ms, measurements {:.0} ms, outputs {:.0} ms, total {:.0} ms",
         t.merge_ms, t.fit_ms, t.measure_ms, t.outputs_ms, t.total_ms
     );
-    for w in &report.warnings {
+    print_quality(report);
+    for w in report.warnings.iter().filter(|w| !w.starts_with("RETAKE:")) {
         println!("warning: {w}");
     }
     println!("outputs in {}: {} files", out.display(), report.files.len());
+}
+
+/// The quality gate's verdicts (docs/quality.md): one line per check, the
+/// retake message under each failure, and the verdict line.
+fn print_quality(report: &BodyReport) {
+    if let Some(q) = &report.quality {
+        print_quality_report(q);
+    }
+}
+
+/// Prints a quality report for the operator (replay and capture).
+pub(super) fn print_quality_report(q: &scanbooth::quality::QualityReport) {
+    use scanbooth::quality::Verdict;
+    for c in &q.checks {
+        let tag = match c.verdict {
+            Verdict::Pass => "ok   ",
+            Verdict::Fail => "RETAKE",
+            Verdict::NotChecked => "--   ",
+        };
+        println!("  {tag} {}: {}", c.id.title(), c.message);
+        if let Some(r) = &c.retake {
+            println!("         → {r}");
+        }
+    }
+    println!("{}", q.verdict_line());
 }

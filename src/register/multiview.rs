@@ -865,6 +865,83 @@ pub fn merge_session(
     merge_shot(rig, &images, process, options, fixed)
 }
 
+/// A camera left out of a merge by [`merge_session_available`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MissingView {
+    /// Camera id.
+    pub camera: u16,
+    /// Why its frame was not used (no frame in the shot, or the reader's
+    /// error naming the file).
+    pub reason: String,
+}
+
+/// What [`merge_session_available`] merged and what it left out.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PartialMerge {
+    /// The merge of the cameras present; its `rig` holds those cameras only.
+    pub output: MergeOutput,
+    /// Cameras of the rig without a usable frame in the shot, in rig order.
+    pub missing: Vec<MissingView>,
+    /// The fixed camera asked for, when it was missing and
+    /// `output.report.fixed_camera` (the first present camera) replaced it.
+    pub fixed_replaced: Option<u16>,
+}
+
+/// [`merge_session`] that tolerates cameras without a usable frame in the
+/// shot (none recorded, or the file unreadable/corrupt): the cameras present
+/// are merged, and when `fixed` is among the missing, the first present
+/// camera (rig order) is held still instead. A full shot gives exactly what
+/// [`merge_session`] gives. Errors when no camera has a usable frame (the
+/// first camera's read error) or as [`merge_shot`].
+pub fn merge_session_available(
+    session: &Session,
+    shot: usize,
+    process: &ProcessOptions,
+    options: &MultiviewOptions,
+    fixed: u16,
+) -> Result<PartialMerge, RegisterError> {
+    let rig = &session.manifest().rig;
+    let mut present = rig.clone();
+    present.cameras.clear();
+    let mut images = Vec::new();
+    let mut missing = Vec::new();
+    let mut first_error = None;
+    for camera in &rig.cameras {
+        match session.frame(shot, camera.id) {
+            Ok(image) => {
+                present.cameras.push(camera.clone());
+                images.push(image);
+            }
+            Err(e) => {
+                missing.push(MissingView {
+                    camera: camera.id,
+                    reason: e.to_string(),
+                });
+                first_error.get_or_insert(e);
+            }
+        }
+    }
+    let Some(first) = present.cameras.first().map(|c| c.id) else {
+        return Err(match first_error {
+            Some(e) => e.into(),
+            None => RegisterError::ImageCount {
+                images: 0,
+                cameras: 0,
+            },
+        });
+    };
+    // An id the rig does not know stays an error (merge_shot names it).
+    let replaced =
+        rig.cameras.iter().any(|c| c.id == fixed) && !present.cameras.iter().any(|c| c.id == fixed);
+    let used_fixed = if replaced { first } else { fixed };
+    let output = merge_shot(&present, &images, process, options, used_fixed)?;
+    Ok(PartialMerge {
+        output,
+        missing,
+        fixed_replaced: replaced.then_some(fixed),
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -36,7 +36,9 @@ use crate::measure::{MeasureError, Measurements, measure_body};
 use crate::model::Model;
 use crate::model::encoding::EncodingError;
 use crate::model::statistical::ModelError;
-use crate::register::{MergeReport, MultiviewOptions, RegisterError, merge_session};
+use crate::quality::{QualityOptions, QualityReport, check_session_shot};
+use crate::register::multiview::{PartialMerge, merge_session_available};
+use crate::register::{MergeReport, MultiviewOptions, RegisterError};
 use crate::render::RenderError;
 use crate::render::preview::{PreviewOptions, render_preview, write_preview_png};
 
@@ -133,6 +135,8 @@ pub struct ReplayOptions {
     pub fit: FitOptions,
     /// The preview image.
     pub preview: PreviewOptions,
+    /// The capture quality gate's thresholds (replay only).
+    pub quality: QualityOptions,
 }
 
 /// Wall-clock time of each stage (ms).
@@ -163,8 +167,21 @@ pub struct BodyReport {
     pub files: Vec<PathBuf>,
     /// Per-stage timings.
     pub timings: Timings,
-    /// What the operator should look at (empty when all is well).
+    /// What the operator should look at (empty when all is well): missing
+    /// cameras, the quality gate's `RETAKE:` lines, then the fit's warnings.
     pub warnings: Vec<String>,
+    /// The capture quality gate's verdicts on the replayed shot (replay only;
+    /// `None` for a given cloud or when the gate could not run).
+    pub quality: Option<QualityReport>,
+}
+
+/// What replay learnt before the fit and passes on to the outputs: warnings
+/// about the capture and the quality gate's report (module `quality`).
+#[derive(Debug, Clone, Default)]
+struct CaptureNotes {
+    warnings: Vec<String>,
+    quality: Option<QualityReport>,
+    missing_cameras: Vec<u16>,
 }
 
 /// The model view the fit needs; errors unless `model` is a local-encoding
@@ -202,6 +219,7 @@ pub fn fit_to_outputs(
         None,
         Instant::now(),
         0.0,
+        CaptureNotes::default(),
     )
 }
 
@@ -232,13 +250,17 @@ pub fn replay_session(
     let fixed = options
         .fixed
         .unwrap_or_else(|| rig.cameras.first().map_or(0, |c| c.id));
-    let merged = merge_session(
+    let partial = merge_session_available(
         &session,
         options.shot,
         &options.process,
         &options.merge,
         fixed,
     )?;
+    let mut notes = missing_camera_notes(&session, options.shot, &partial);
+    quality_notes(&session, options, &partial, &mut notes);
+    let merged = partial.output;
+    let fixed = merged.report.fixed_camera;
     let merge_ms = ms(started);
     let source = json!({
         "session": session_dir.display().to_string(),
@@ -262,9 +284,64 @@ pub fn replay_session(
         Some(merged.report),
         started,
         merge_ms,
+        notes,
     )?;
     report.files.insert(0, merged_file);
     Ok(report)
+}
+
+/// The warnings of a shot merged without some cameras (issue 7): one per
+/// missing camera, and one when the fixed camera had to be replaced.
+fn missing_camera_notes(session: &Session, shot: usize, partial: &PartialMerge) -> CaptureNotes {
+    let total = session.manifest().rig.cameras.len();
+    let used = total - partial.missing.len();
+    let mut notes = CaptureNotes::default();
+    for m in &partial.missing {
+        notes.warnings.push(format!(
+            "camera {} missing from shot {shot}: the fit uses {used} of {total} views; the region it sees is estimated ({})",
+            m.camera, m.reason
+        ));
+        notes.missing_cameras.push(m.camera);
+    }
+    if let Some(asked) = partial.fixed_replaced {
+        notes.warnings.push(format!(
+            "fixed camera {asked} missing from shot {shot}: camera {} was held still instead",
+            partial.output.report.fixed_camera
+        ));
+    }
+    notes
+}
+
+/// Runs the capture quality gate on the replayed shot (with the next shot,
+/// or else the previous one, for "standing still") and adds its `RETAKE:`
+/// lines to the warnings. A gate that cannot run is a warning, not an error.
+fn quality_notes(
+    session: &Session,
+    options: &ReplayOptions,
+    partial: &PartialMerge,
+    notes: &mut CaptureNotes,
+) {
+    let shot = options.shot;
+    let other = if shot + 1 < session.shot_count() {
+        Some(shot + 1)
+    } else {
+        shot.checked_sub(1)
+    };
+    match check_session_shot(
+        session,
+        shot,
+        other,
+        &partial.output.cloud,
+        &options.quality,
+    ) {
+        Ok(report) => {
+            notes.warnings.extend(report.retake_lines());
+            notes.quality = Some(report);
+        }
+        Err(e) => notes
+            .warnings
+            .push(format!("quality gate not run on shot {shot}: {e}")),
+    }
 }
 
 fn ms(since: Instant) -> f64 {
@@ -306,6 +383,7 @@ fn run(
     merge: Option<MergeReport>,
     started: Instant,
     merge_ms: f64,
+    notes: CaptureNotes,
 ) -> Result<BodyReport, ReplayError> {
     let fm = fit_model(model)?;
     let t = Instant::now();
@@ -352,7 +430,8 @@ fn run(
     let image = render_preview(&fit.scan_mesh, Some(cloud), &options.preview)?;
     write_preview_png(&preview, &image)?;
     files.push(preview);
-    let warnings = warnings(&fit);
+    let mut warnings = notes.warnings;
+    warnings.extend(self::warnings(&fit));
     let mut timings = Timings {
         merge_ms,
         fit_ms,
@@ -361,7 +440,12 @@ fn run(
         total_ms: 0.0,
     };
     timings.total_ms = ms(started);
-    let fit_json = fit_json(model, &fit, &source, &timings, &warnings);
+    let mut fit_json = fit_json(model, &fit, &source, &timings, &warnings);
+    add_capture_notes(
+        &mut fit_json,
+        notes.quality.as_ref(),
+        &notes.missing_cameras,
+    );
     let path = out.join("fit.json");
     let text = serde_json::to_vec_pretty(&fit_json).map_err(|e| ReplayError::Io {
         path: path.clone(),
@@ -376,7 +460,22 @@ fn run(
         files,
         timings,
         warnings,
+        quality: notes.quality,
     })
+}
+
+/// fit.json's `quality` block (the gate's report, `null` for a given cloud)
+/// and `missing_cameras` (ids of the cameras the merge went without).
+fn add_capture_notes(fit_json: &mut Value, quality: Option<&QualityReport>, missing: &[u16]) {
+    if let Value::Object(map) = fit_json {
+        map.insert(
+            "quality".into(),
+            quality
+                .and_then(|q| serde_json::to_value(q).ok())
+                .unwrap_or(Value::Null),
+        );
+        map.insert("missing_cameras".into(), json!(missing));
+    }
 }
 
 /// The canonical body as a skinned mesh: its own instance skeleton (bone

@@ -134,10 +134,27 @@ pub fn write_synthetic_session(
     truth_json: Option<&serde_json::Value>,
     options: &ScanOptions,
 ) -> Result<Manifest, ScanError> {
+    let shots = vec![mesh; options.shots];
+    write_synthetic_shots(dir, id, true_rig, mesh, &shots, truth_json, options)
+}
+
+/// [`write_synthetic_session`] with its own scene per shot: shot `i`
+/// renders `shot_meshes[i]` (plus the floor), e.g. a customer who moved, or
+/// an object in front of a camera; `options.shots` is ignored (one shot per
+/// mesh). `mesh` is the ground truth written to `ground_truth/body.ply`.
+pub fn write_synthetic_shots(
+    dir: &Path,
+    id: &str,
+    true_rig: &Rig,
+    mesh: &TriMesh,
+    shot_meshes: &[&TriMesh],
+    truth_json: Option<&serde_json::Value>,
+    options: &ScanOptions,
+) -> Result<Manifest, ScanError> {
     let recorded_rig = perturb_rig(true_rig, options.seed)?;
-    let scene = with_floor(mesh, options.floor_half_size);
     let mut writer = SessionWriter::create(dir, &recorded_rig, id)?;
-    for shot in 0..options.shots {
+    for (shot, shot_mesh) in shot_meshes.iter().enumerate() {
+        let scene = with_floor(shot_mesh, options.floor_half_size);
         let seed = options.seed.wrapping_add(0x1000 * shot as u64);
         let images = render_shot(&scene, true_rig, seed, options.sensor)?;
         let t0 = 1_000_000_000 + shot as u64 * options.shot_interval_ns;
