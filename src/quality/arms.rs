@@ -48,17 +48,17 @@ pub fn single_linkage(points: &[[f64; 2]], link_m: f64) -> Vec<usize> {
         }
     }
     let mut label = vec![usize::MAX; n];
-    let mut out = vec![0; n];
     let mut next = 0;
-    for i in 0..n {
-        let r = find(&mut parent, i);
-        if label[r] == usize::MAX {
-            label[r] = next;
-            next += 1;
-        }
-        out[i] = label[r];
-    }
-    out
+    (0..n)
+        .map(|i| {
+            let r = find(&mut parent, i);
+            if label[r] == usize::MAX {
+                label[r] = next;
+                next += 1;
+            }
+            label[r]
+        })
+        .collect()
 }
 
 /// The arms of one slice `|y − height_m| ≤ half_m` of `cloud`.
