@@ -372,7 +372,7 @@ fn dense_case(index: usize) -> (Vec<Vec3>, PointCloud) {
 fn fits_a_dense_noisy_cloud_of_a_held_out_body() {
     let w = world();
     let (truth, cloud) = dense_case(1);
-    let r = fit_body(&w.model(), &cloud, &FitOptions::default()).unwrap();
+    let r = fit_body(&w.model(), &cloud, &FitOptions::distal_free()).unwrap();
     report("dense held-out body 1", &r);
     let (mean, p95) = mean_p95(&per_vertex_mm(&r.scan_mesh.positions, &truth));
     eprintln!("  per-vertex error vs truth: mean {mean:.2} mm, p95 {p95:.2} mm");
@@ -396,7 +396,7 @@ fn a_cloud_turned_back_to_front_still_fits_front_to_front() {
         *n = turn(*n);
     }
     let truth: Vec<Vec3> = truth.into_iter().map(turn).collect();
-    let r = fit_body(&w.model(), &cloud, &FitOptions::default()).unwrap();
+    let r = fit_body(&w.model(), &cloud, &FitOptions::distal_free()).unwrap();
     report("dense body 1 turned 180°", &r);
     let (mean, p95) = mean_p95(&per_vertex_mm(&r.scan_mesh.positions, &truth));
     eprintln!("  per-vertex error vs truth: mean {mean:.2} mm, p95 {p95:.2} mm");
@@ -419,7 +419,7 @@ fn one_person_in_two_poses_gives_the_same_canonical_body() {
     for (k, pose) in poses.iter().enumerate() {
         let p = w.truth.person(2, Some(*pose)).unwrap();
         let cloud = sample_cloud(&p.mesh, 60_000, 0.001, 200 + k as u64);
-        let r = fit_body(&w.model(), &cloud, &FitOptions::default()).unwrap();
+        let r = fit_body(&w.model(), &cloud, &FitOptions::distal_free()).unwrap();
         report(&format!("person 2, pose {k}"), &r);
         canon.push(r.canonical_mesh.positions);
     }
@@ -465,7 +465,7 @@ fn fits_the_demo_session_merged_by_the_pipeline() {
     let truth = scanbooth::io::ply::read_ply(&dir.join("ground_truth/body.ply"))
         .unwrap()
         .into_mesh();
-    let r = fit_body(&w.model(), &merged.cloud, &FitOptions::default()).unwrap();
+    let r = fit_body(&w.model(), &merged.cloud, &FitOptions::distal_free()).unwrap();
     report("demo session", &r);
     let (mean, p95) = mean_p95(&per_vertex_mm(&r.scan_mesh.positions, &truth.positions));
     eprintln!(
@@ -482,7 +482,7 @@ fn fits_the_demo_session_merged_by_the_pipeline() {
 fn bad_input_errors_name_the_problem() {
     let w = world();
     let model = w.model();
-    let o = FitOptions::default();
+    let o = FitOptions::distal_free();
     let empty = fit_body(&model, &PointCloud::default(), &o).unwrap_err();
     assert_eq!(empty, FitError::EmptyCloud);
     assert!(empty.to_string().contains("scan.positions"), "{empty}");
@@ -544,7 +544,7 @@ fn bad_input_errors_name_the_problem() {
     );
     assert!(e.to_string().contains("PCA dimension"), "{e}");
     // A bad option names its field.
-    let mut bad = FitOptions::default();
+    let mut bad = FitOptions::distal_free();
     bad.stages[1].max_dist = [0.05, -1.0];
     let e = fit_body(&model, &cloud, &bad).unwrap_err();
     assert!(e.to_string().contains("stages[1]"), "{e}");
@@ -606,7 +606,7 @@ fn demo_cloud() -> (PointCloud, TriMesh) {
 fn diagnose_demo_options() {
     let w = world();
     let (cloud, truth) = demo_cloud();
-    let base = FitOptions::default();
+    let base = FitOptions::distal_free();
     let mut variants: Vec<(&str, FitOptions)> = vec![("default", base.clone())];
     let mut o = base.clone();
     o.stages[2].prior[1].shape = 1e-4;
@@ -716,7 +716,7 @@ fn decompose_demo_error() {
     let w = world();
     let model = w.model();
     let (cloud, truth) = demo_cloud();
-    let o = FitOptions::default();
+    let o = FitOptions::distal_free();
     let ev = Evaluator::new(&model, o.components).unwrap();
     let emb = w.encoding.embedding();
     let enc = w.encoding.encode(&truth.positions).unwrap();

@@ -92,10 +92,11 @@ pub struct FitOptions {
     /// Weight of scan → model pairs.
     pub scan_to_model_weight: f64,
     /// Bones not fitted (they follow their parents at their canonical local
-    /// rotation): the fingers (`LeftHandFinger1`, `RightHandFinger1`) by
-    /// default. Finger bases, thumbs, toes and hip links are fitted: the
-    /// training bodies' frames of those bones sit 8-47° from the canonical
-    /// structure, so holding them at rest put the hands 2-3 cm off.
+    /// rotation): by default the hip links, toes, finger bases, fingers and
+    /// thumbs. With a model whose training frames of those bones sit 8-47°
+    /// from the canonical structure (the test model of `tests/fit.rs`),
+    /// holding them at rest puts the hands 2-3 cm off: fit them
+    /// ([`FitOptions::distal_free`]).
     pub frozen_bones: Vec<String>,
     /// Joint limits of the pose prior.
     pub limits: JointLimits,
@@ -128,13 +129,38 @@ fn pw(shape: f64, pose: f64, limits: f64) -> PriorWeights {
     }
 }
 
+impl FitOptions {
+    /// The distal chains fitted: finger bases, thumbs, toes and hip links
+    /// free (only `LeftHandFinger1` / `RightHandFinger1` frozen), model
+    /// samples spread by surface area, scan → model pairs weighted 2.
+    /// Measured on the demo session (docs/fit.md): with the test model of
+    /// `tests/fit.rs` (its own joint regressor) 11.22 / 30.84 → 7.52 / 14.43
+    /// mm mean / p95; with the embedded default model (the assets' encoder)
+    /// it is *worse* than [`FitOptions::default`] (18.45 / 50.22 → 19.28 /
+    /// 45.47 mm with the LARAP-built model, 11.47 / 45.99 → 14.93 / 49.17
+    /// with the generated-mesh model), so it is not the default.
+    pub fn distal_free() -> FitOptions {
+        FitOptions {
+            area_sampling: true,
+            scan_to_model_weight: 2.0,
+            frozen_bones: ["LeftHandFinger1", "RightHandFinger1"]
+                .iter()
+                .map(|s| (*s).to_string())
+                .collect(),
+            ..FitOptions::default()
+        }
+    }
+}
+
 impl Default for FitOptions {
-    /// The measured defaults (`docs/fit.md`).
+    /// The measured defaults for the embedded default model (`docs/fit.md`):
+    /// the distal chains frozen in the model's rest pose, samples by vertex
+    /// index, both pair directions weighted 1.
     fn default() -> Self {
         FitOptions {
             components: 20,
             model_samples: 2500,
-            area_sampling: true,
+            area_sampling: false,
             region_weights: Vec::new(),
             scan_samples: 3000,
             scan_points: 30_000,
@@ -142,11 +168,22 @@ impl Default for FitOptions {
             kernel_factor: 1.0,
             point_weight: 0.1,
             sigma: 0.01,
-            scan_to_model_weight: 2.0,
-            frozen_bones: ["LeftHandFinger1", "RightHandFinger1"]
-                .iter()
-                .map(|s| (*s).to_string())
-                .collect(),
+            scan_to_model_weight: 1.0,
+            frozen_bones: [
+                "LHipJoint",
+                "RHipJoint",
+                "LeftToeBase",
+                "RightToeBase",
+                "LeftFingerBase",
+                "RightFingerBase",
+                "LeftHandFinger1",
+                "RightHandFinger1",
+                "LThumb",
+                "RThumb",
+            ]
+            .iter()
+            .map(|s| (*s).to_string())
+            .collect(),
             limits: JointLimits::default(),
             facings_deg: vec![0.0, 90.0, 180.0, 270.0],
             facing_iterations: 5,

@@ -37,7 +37,9 @@ use crate::measure::{MeasureError, Measurements, measure_body};
 use crate::model::Model;
 use crate::model::encoding::EncodingError;
 use crate::model::statistical::ModelError;
-use crate::register::{MergeReport, MultiviewOptions, RegisterError, merge_session};
+use crate::quality::{QualityOptions, QualityReport, check_session_shot};
+use crate::register::multiview::{PartialMerge, merge_session_available};
+use crate::register::{MergeReport, MultiviewOptions, RegisterError};
 use crate::render::RenderError;
 use crate::render::preview::{PreviewOptions, render_preview, write_preview_png};
 use crate::report::CaptureSummary;
@@ -135,6 +137,8 @@ pub struct ReplayOptions {
     pub fit: FitOptions,
     /// The preview image.
     pub preview: PreviewOptions,
+    /// The capture quality gate's thresholds (replay only).
+    pub quality: QualityOptions,
 }
 
 /// Wall-clock time of each stage (ms).
@@ -165,8 +169,21 @@ pub struct BodyReport {
     pub files: Vec<PathBuf>,
     /// Per-stage timings.
     pub timings: Timings,
-    /// What the operator should look at (empty when all is well).
+    /// What the operator should look at (empty when all is well): missing
+    /// cameras, the quality gate's `RETAKE:` lines, then the fit's warnings.
     pub warnings: Vec<String>,
+    /// The capture quality gate's verdicts on the replayed shot (replay only;
+    /// `None` for a given cloud or when the gate could not run).
+    pub quality: Option<QualityReport>,
+}
+
+/// What replay learnt before the fit and passes on to the outputs: warnings
+/// about the capture and the quality gate's report (module `quality`).
+#[derive(Debug, Clone, Default)]
+struct CaptureNotes {
+    warnings: Vec<String>,
+    quality: Option<QualityReport>,
+    missing_cameras: Vec<u16>,
 }
 
 /// The model view the fit needs; errors unless `model` is a local-encoding
@@ -205,6 +222,7 @@ pub fn fit_to_outputs(
         Instant::now(),
         0.0,
         None,
+        CaptureNotes::default(),
     )
 }
 
@@ -235,13 +253,17 @@ pub fn replay_session(
     let fixed = options
         .fixed
         .unwrap_or_else(|| rig.cameras.first().map_or(0, |c| c.id));
-    let merged = merge_session(
+    let partial = merge_session_available(
         &session,
         options.shot,
         &options.process,
         &options.merge,
         fixed,
     )?;
+    let mut notes = missing_camera_notes(&session, options.shot, &partial);
+    quality_notes(&session, options, &partial, &mut notes);
+    let merged = partial.output;
+    let fixed = merged.report.fixed_camera;
     let merge_ms = ms(started);
     let source = json!({
         "session": session_dir.display().to_string(),
@@ -269,9 +291,64 @@ pub fn replay_session(
             session.manifest(),
             options.shot,
         )),
+        notes,
     )?;
     report.files.insert(0, merged_file);
     Ok(report)
+}
+
+/// The warnings of a shot merged without some cameras (issue 7): one per
+/// missing camera, and one when the fixed camera had to be replaced.
+fn missing_camera_notes(session: &Session, shot: usize, partial: &PartialMerge) -> CaptureNotes {
+    let total = session.manifest().rig.cameras.len();
+    let used = total - partial.missing.len();
+    let mut notes = CaptureNotes::default();
+    for m in &partial.missing {
+        notes.warnings.push(format!(
+            "camera {} missing from shot {shot}: the fit uses {used} of {total} views; the region it sees is estimated ({})",
+            m.camera, m.reason
+        ));
+        notes.missing_cameras.push(m.camera);
+    }
+    if let Some(asked) = partial.fixed_replaced {
+        notes.warnings.push(format!(
+            "fixed camera {asked} missing from shot {shot}: camera {} was held still instead",
+            partial.output.report.fixed_camera
+        ));
+    }
+    notes
+}
+
+/// Runs the capture quality gate on the replayed shot (with the next shot,
+/// or else the previous one, for "standing still") and adds its `RETAKE:`
+/// lines to the warnings. A gate that cannot run is a warning, not an error.
+fn quality_notes(
+    session: &Session,
+    options: &ReplayOptions,
+    partial: &PartialMerge,
+    notes: &mut CaptureNotes,
+) {
+    let shot = options.shot;
+    let other = if shot + 1 < session.shot_count() {
+        Some(shot + 1)
+    } else {
+        shot.checked_sub(1)
+    };
+    match check_session_shot(
+        session,
+        shot,
+        other,
+        &partial.output.cloud,
+        &options.quality,
+    ) {
+        Ok(report) => {
+            notes.warnings.extend(report.retake_lines());
+            notes.quality = Some(report);
+        }
+        Err(e) => notes
+            .warnings
+            .push(format!("quality gate not run on shot {shot}: {e}")),
+    }
 }
 
 fn ms(since: Instant) -> f64 {
@@ -314,6 +391,7 @@ fn run(
     started: Instant,
     merge_ms: f64,
     capture: Option<CaptureSummary>,
+    notes: CaptureNotes,
 ) -> Result<BodyReport, ReplayError> {
     let fm = fit_model(model)?;
     let t = Instant::now();
@@ -360,7 +438,8 @@ fn run(
     let image = render_preview(&fit.scan_mesh, Some(cloud), &options.preview)?;
     write_preview_png(&preview, &image)?;
     files.push(preview);
-    let warnings = warnings(&fit);
+    let mut warnings = notes.warnings;
+    warnings.extend(self::warnings(&fit));
     let mut timings = Timings {
         merge_ms,
         fit_ms,
@@ -369,7 +448,12 @@ fn run(
         total_ms: 0.0,
     };
     timings.total_ms = ms(started);
-    let fit_json = fit_json(model, &fit, &source, &timings, &warnings);
+    let mut fit_json = fit_json(model, &fit, &source, &timings, &warnings);
+    add_capture_notes(
+        &mut fit_json,
+        notes.quality.as_ref(),
+        &notes.missing_cameras,
+    );
     let path = out.join("fit.json");
     let text = serde_json::to_vec_pretty(&fit_json).map_err(|e| ReplayError::Io {
         path: path.clone(),
@@ -386,6 +470,7 @@ fn run(
         warnings: &warnings,
         source: &source,
         capture,
+        quality: notes.quality.as_ref(),
     };
     let preview = out.join("preview.png");
     files.push(write_report(out, &preview, &options.preview, report)?);
@@ -396,7 +481,22 @@ fn run(
         files,
         timings,
         warnings,
+        quality: notes.quality,
     })
+}
+
+/// fit.json's `quality` block (the gate's report, `null` for a given cloud)
+/// and `missing_cameras` (ids of the cameras the merge went without).
+fn add_capture_notes(fit_json: &mut Value, quality: Option<&QualityReport>, missing: &[u16]) {
+    if let Value::Object(map) = fit_json {
+        map.insert(
+            "quality".into(),
+            quality
+                .and_then(|q| serde_json::to_value(q).ok())
+                .unwrap_or(Value::Null),
+        );
+        map.insert("missing_cameras".into(), json!(missing));
+    }
 }
 
 /// The canonical body as a skinned mesh: its own instance skeleton (bone
@@ -524,6 +624,29 @@ fn fit_json(
     })
 }
 
+/// The quality gate's verdicts as report.html lists them: a check passes
+/// unless it failed (`not checked` is said in its message); a failed
+/// check's message carries the retake advice.
+fn report_checks(quality: Option<&QualityReport>) -> Vec<crate::report::ReportCheck> {
+    use crate::quality::Verdict;
+    quality
+        .map(|q| {
+            q.checks
+                .iter()
+                .map(|c| crate::report::ReportCheck {
+                    name: c.id.title().to_string(),
+                    passed: c.verdict != Verdict::Fail,
+                    message: match (&c.verdict, &c.retake) {
+                        (Verdict::Fail, Some(retake)) => format!("{} — {retake}", c.message),
+                        (Verdict::NotChecked, _) => format!("not checked: {}", c.message),
+                        _ => c.message.clone(),
+                    },
+                })
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
 /// What `report.html` is made of, gathered at the end of [`run`].
 struct ReportParts<'a> {
     model: &'a Model,
@@ -534,6 +657,7 @@ struct ReportParts<'a> {
     warnings: &'a [String],
     source: &'a Value,
     capture: Option<CaptureSummary>,
+    quality: Option<&'a QualityReport>,
 }
 
 /// Writes `report.html` into `out` (atomically), the preview PNG at
@@ -593,7 +717,7 @@ fn write_report(
         capture: parts.capture,
         merge: parts.merge,
         warnings: parts.warnings.to_vec(),
-        checks: Vec::new(),
+        checks: report_checks(parts.quality),
     });
     let path = out.join(REPORT_FILE);
     write_file(&path, html.as_bytes())?;
