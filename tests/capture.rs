@@ -78,7 +78,15 @@ fn six_cameras_at_30_fps_for_5_s_persist_every_frame() {
     let dir = tmp.path().join("session");
     let o = bin()
         .args(["capture", "--rig", &rig_320(), "--simulate", &body()])
-        .args(["--fps", "30", "--seconds", "5", "--json", "--out"])
+        .args([
+            "--fps",
+            "30",
+            "--seconds",
+            "5",
+            "--json",
+            "--no-fit",
+            "--out",
+        ])
         .arg(&dir)
         .output()
         .unwrap();
@@ -173,6 +181,37 @@ fn a_disconnecting_camera_is_named_in_the_session_from_its_shot() {
             .any(|l| l.contains("camera 2") && l.contains("disconnected")),
         "{out}"
     );
+    // After persisting, the last complete shot (14: camera 2 is gone from
+    // shot 15 on) was gated and fitted into SESSION/outputs/, which the
+    // session reader ignores (the session still verifies, nothing unlisted).
+    assert!(out.contains("fit of shot 14:"), "{out}");
+    assert!(out.lines().any(|l| l.starts_with("quality: ")), "{out}");
+    let outputs = dir.join("outputs");
+    for f in [
+        "body.ply",
+        "body.glb",
+        "fit.json",
+        "measurements.csv",
+        "preview.png",
+        "report.html",
+    ] {
+        assert!(
+            outputs.join(f).is_file(),
+            "{f} missing in {}",
+            outputs.display()
+        );
+    }
+    let fit: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(outputs.join("fit.json")).unwrap()).unwrap();
+    assert_eq!(fit["input"]["shot"], 14, "{}", fit["input"]);
+    assert!(
+        fit["quality"]["checks"]
+            .as_array()
+            .is_some_and(|c| c.len() == 4)
+    );
+    let reopened = Session::open(&dir).unwrap();
+    assert!(reopened.verified());
+    assert_eq!(reopened.unlisted_files(), 0);
 }
 
 #[test]

@@ -8,7 +8,7 @@ use scanbooth::acquire::{DropFrames, Fault, FrameSource, SimOptions, SimulatedRi
 use scanbooth::calib::Rig;
 use scanbooth::geom::TriMesh;
 use scanbooth::io::ply::read_ply;
-use scanbooth::io::session::SessionStatus;
+use scanbooth::io::session::{OUTPUTS_DIR, SessionStatus};
 use scanbooth::pipeline::{ConcatMerge, NullSink, PipelineOptions, StopHandle, run_capture};
 use scanbooth::synth::scan::{ScanOptions, with_floor};
 use std::path::{Path, PathBuf};
@@ -37,6 +37,9 @@ pub struct CaptureArgs<'a> {
     pub faults: &'a [String],
     pub process: bool,
     pub exact: bool,
+    /// Fit the last complete shot into SESSION/outputs/ with this model
+    /// (`default`: the embedded one); `None`: record and gate only.
+    pub fit_model: Option<&'a Path>,
     pub json: bool,
 }
 
@@ -174,8 +177,25 @@ pub fn run(args: CaptureArgs<'_>) -> Result<ExitCode, CliError> {
         &mut ConcatMerge,
         &mut NullSink,
     )?;
-    // The gate runs only now: every frame is on disk first.
-    let quality = gate_last_shots(args.out);
+    // The model before the fit, but after the capture: a customer's frames
+    // are never lost to a model file that does not load.
+    let captured = matches!(
+        report.status,
+        SessionStatus::Complete | SessionStatus::Interrupted { .. }
+    ) && report.shots_persisted > 0;
+    // The gate and the fit run only now: every frame is on disk first.
+    let fitted = match args.fit_model {
+        Some(model) if captured => Some(fit_last_shot(args.out, model)),
+        _ => None,
+    };
+    let quality = match &fitted {
+        Some(Ok((shot, body))) => body
+            .quality
+            .clone()
+            .map(|q| (format!("shot {shot}"), q))
+            .ok_or_else(|| "the replay ran no gate".to_string()),
+        _ => gate_last_shots(args.out),
+    };
     if args.json {
         let mut value = serde_json::to_value(&report).map_err(|e| CliError {
             error: e.into(),
@@ -194,7 +214,10 @@ pub fn run(args: CaptureArgs<'_>) -> Result<ExitCode, CliError> {
     } else {
         println!("{report}");
     }
+    // With a fit, the replay summary below prints the gate's verdicts.
+    let fit_ok = matches!(fitted, Some(Ok(_)));
     match &quality {
+        Ok(_) if fit_ok && !args.json => {}
         Ok((shots, q)) => {
             if !args.json {
                 println!("quality gate on {shots}:");
@@ -204,6 +227,29 @@ pub fn run(args: CaptureArgs<'_>) -> Result<ExitCode, CliError> {
             }
         }
         Err(e) => eprintln!("capture: quality gate not run: {e}"),
+    }
+    match &fitted {
+        Some(Ok((shot, body))) => {
+            let out = args.out.join(OUTPUTS_DIR);
+            if args.json {
+                eprintln!(
+                    "capture: shot {shot} fitted: {} files in {}",
+                    body.files.len(),
+                    out.display()
+                );
+            } else {
+                println!("fit of shot {shot}:");
+                super::replay::print_summary(body, &out);
+            }
+        }
+        // The capture itself worked and is on disk: a fit that fails
+        // (nobody in the booth, a model file that does not load) is said,
+        // and the session can be replayed later.
+        Some(Err(e)) => eprintln!(
+            "capture: fit not run: {e:#}; the session is recorded: `scanbooth replay {} --out DIR` later",
+            args.out.display()
+        ),
+        None => {}
     }
     // A failed gate is not an error of the tool (docs/quality.md): the
     // exit code says whether the capture worked, the verdict line whether
@@ -231,6 +277,37 @@ fn live_source(_rig: &Rig, _faults: &[Fault]) -> Result<Box<dyn FrameSource>, Cl
     Err(bad_input(
         "live capture needs the `live` feature; use --simulate BODY or --seed S".to_string(),
     ))
+}
+
+/// Replays the session's last complete shot (else its last shot) into
+/// SESSION/outputs/ with `model_file`: merge, gate, fit, measurements and
+/// every output of `scanbooth replay`, report.html included.
+fn fit_last_shot(
+    dir: &Path,
+    model_file: &Path,
+) -> Result<(usize, scanbooth::replay::BodyReport), anyhow::Error> {
+    use scanbooth::io::session::Session;
+    use scanbooth::replay::{ReplayOptions, replay_session};
+    let session = Session::open(dir)?;
+    let shots = &session.manifest().shots;
+    let shot = shots
+        .iter()
+        .rev()
+        .find(|s| s.complete)
+        .or(shots.last())
+        .map(|s| s.index)
+        .ok_or_else(|| anyhow::anyhow!("no shot was persisted"))?;
+    let model = super::model::load(model_file).map_err(|e| e.error)?;
+    eprintln!(
+        "capture: fitting shot {shot} into {} …",
+        dir.join(OUTPUTS_DIR).display()
+    );
+    let options = ReplayOptions {
+        shot,
+        ..ReplayOptions::default()
+    };
+    let body = replay_session(dir, &model, &dir.join(OUTPUTS_DIR), &options)?;
+    Ok((shot, body))
 }
 
 /// The capture quality gate on the last persisted shot, with the one before

@@ -38,7 +38,9 @@ enum Command {
         json: bool,
     },
     /// Record a session: every frame persisted (fsynced) before it is
-    /// processed. Simulated rig with --simulate BODY.ply or --seed S.
+    /// processed; then the quality gate and the fit of the last shot into
+    /// SESSION/outputs/ (as `replay`). Simulated rig with --simulate BODY.ply
+    /// or --seed S.
     Capture {
         /// Rig file.
         #[arg(long, default_value = "calib/booth6.json")]
@@ -78,6 +80,13 @@ enum Command {
         /// Exact depth (no sensor model) in the simulated rig.
         #[arg(long)]
         exact: bool,
+        /// Only record (and gate) the session: no fit of its last shot into
+        /// SESSION/outputs/ (e.g. the empty booth for `rig check`).
+        #[arg(long)]
+        no_fit: bool,
+        /// Model file of the fit (`default`: the embedded default model).
+        #[arg(long, default_value = "default", conflicts_with = "no_fit")]
+        model: PathBuf,
         /// Print the capture report as JSON on stdout.
         #[arg(long)]
         json: bool,
@@ -482,6 +491,8 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
             faults,
             process,
             exact,
+            no_fit,
+            model,
             json,
         } => {
             let source = match (simulate, seed) {
@@ -510,6 +521,7 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
                 faults: &faults,
                 process,
                 exact,
+                fit_model: (!no_fit).then_some(model.as_path()),
                 json,
             })
         }

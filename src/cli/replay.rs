@@ -64,7 +64,7 @@ fn finish(report: &BodyReport, out: &Path, json: bool) -> Result<ExitCode, CliEr
     Ok(ExitCode::SUCCESS)
 }
 
-fn print_summary(report: &BodyReport, out: &Path) {
+pub(super) fn print_summary(report: &BodyReport, out: &Path) {
     let r = &report.fit.residuals;
     println!(
         "measurements (canonical pose, mm; docs/measurements.md v{})",

@@ -31,8 +31,8 @@
 //!   [`QualityOptions::side_band_m`] = 0.02 m of a vertical face);
 //! - **cameras clear** ([`blocked`]): every camera has a frame, and sees at
 //!   least [`QualityOptions::blocked_ratio`] = 0.35 of the median body-pixel
-//!   count of the other cameras (measured: healthy cameras see 0.6-1.5 of
-//!   the median; a 12 cm box 18 cm in front of a lens leaves 0.1-0.2), and
+//!   count of the other cameras (measured: healthy cameras see 0.57-2.17 of
+//!   the median; a 12 cm box 18 cm in front of a lens leaves 0.07), and
 //!   has no more than [`QualityOptions::near_fraction`] = 5 % of its pixels
 //!   nearer than [`QualityOptions::near_m`] = 0.5 m (nothing belongs that
 //!   close to a lens mounted 1.5 m from the customer);
@@ -40,19 +40,21 @@
 //!   (smallest 90 %) over pixels that are body pixels in both shots is at
 //!   most [`QualityOptions::still_mean_m`] = 6 mm (the largest over cameras
 //!   counts). The noise floor measured on a static synthetic person is
-//!   NOISE_FLOOR (two independent Kinect-v1 noise draws); a 2.5 cm step
-//!   sideways gives MOVED_FIGURE. Cameras with fewer than
+//!   2.9-3.6 mm (two independent Kinect-v1 noise draws, booth6 320×240); a
+//!   2.5 cm step sideways gives 9.9-19.1 mm. The median is useless here:
+//!   the sensor's depth steps (about 14 mm at 1.5 m) make it exactly 0 for
+//!   a still person. Cameras with fewer than
 //!   [`QualityOptions::still_min_pixels`] = 300 common pixels are not
 //!   compared. Without a second shot the check is [`Verdict::NotChecked`];
 //! - **arms away** ([`arms`]): horizontal slices of the merged cloud at
-//!   55 %, 60 % and 65 % of the body's top height (waist to lower chest),
+//!   55, 60, 65 and 70 % of the body's top height (waist to chest),
 //!   ±1 cm thick, clustered in the floor plane (single linkage,
 //!   [`QualityOptions::arm_link_m`] = 2.5 cm); the largest cluster is the
 //!   torso, clusters on each side of it (along the torso's widest axis) are
 //!   arms; each arm's gap to the torso is its best over the slices, and both
-//!   gaps must reach [`QualityOptions::arm_gap_m`] = 4 cm (measured: the
-//!   relaxed A-pose gives 8-20 cm, arms hanging against the sides 0-3 cm:
-//!   the waist's own hollow).
+//!   gaps must reach [`QualityOptions::arm_gap_m`] = 8 cm (measured: the
+//!   booth's A-pose gives 35 cm and more, arms hanging straight down 48 /
+//!   53 mm: the waist's own hollow).
 //!
 //! A failed check is not an error: [`check_shot`] returns the verdicts, and
 //! errors only when its inputs do not fit together (an image count or size
