@@ -1,9 +1,10 @@
 //! `scanbooth replay` end to end on the committed demo session with the
 //! embedded default model, and `scanbooth fit` on the cloud it merged
 //! (issue 7). The accuracy figure asserted here is a guard at what the
-//! pipeline reaches now (18.5 mm mean per-vertex distance to the ground
-//! truth, p95 50 mm); the issue's bar is 6 mm / 15 mm (docs/fit.md says
-//! where the error sits).
+//! pipeline reaches now (11.47 mm mean per-vertex distance to the ground
+//! truth, p95 46.0 mm, with the default model built from generated meshes;
+//! 18.5 / 50.2 with session 4's LARAP-built one); the issue's bar is 6 mm /
+//! 15 mm (docs/fit.md says where the error sits).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -101,9 +102,9 @@ fn replay_of_the_demo_session_writes_every_output_and_fits_the_body() {
     let stature = rows.iter().find(|r| r["id"] == "stature").unwrap()["value_mm"]
         .as_f64()
         .unwrap();
-    // Ground truth 1659.1 mm (docs/measurements.md); the fit is 35 mm tall
-    // today, a guard, not the bar (ISO 20685-1: 4 mm).
-    assert!((stature - 1659.1).abs() < 50.0, "stature {stature} mm");
+    // Ground truth 1659.1 mm (docs/measurements.md); the fit is 14 mm tall
+    // today (1673.4), a guard, not the bar (ISO 20685-1: 4 mm).
+    assert!((stature - 1659.1).abs() < 25.0, "stature {stature} mm");
     let csv = std::fs::read_to_string(out.join("measurements.csv")).unwrap();
     assert_eq!(csv.lines().count(), 16, "{csv}");
 
@@ -116,7 +117,7 @@ fn replay_of_the_demo_session_writes_every_output_and_fits_the_body() {
         "demo replay: per-vertex distance to ground truth mean {mean:.2} mm, p95 {p95:.2} mm"
     );
     assert!(
-        mean < 22.0 && p95 < 60.0,
+        mean < 13.0 && p95 < 50.0,
         "guard (bar 6 / 15 mm): mean {mean:.2}, p95 {p95:.2}"
     );
 
