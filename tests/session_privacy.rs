@@ -184,7 +184,8 @@ fn anonymized_copy_keeps_depth_bit_exact_and_drops_identity() {
     customer_session(&src);
     std::fs::create_dir(src.join("ground_truth")).unwrap();
     std::fs::write(src.join("ground_truth/notes.txt"), b"Jane Doe, 555-0100").unwrap();
-    let dst = tmp.path().join("shared");
+    // The parent folder does not exist yet: anonymize makes it.
+    let dst = tmp.path().join("outbox/shared");
     let o = bin()
         .args(["session", "anonymize", "--json"])
         .arg(&src)

@@ -222,7 +222,7 @@ pub const REBASED_START_NS: u64 = 1_000_000_000;
 
 /// Writes an anonymised copy of the session `src` into `dst` (module docs).
 /// `src` must open and verify ([`Session::open`]); `dst` must not exist or
-/// be empty.
+/// be empty (missing parent folders are created).
 pub fn anonymize(
     src: &Path,
     dst: &Path,
@@ -243,6 +243,13 @@ pub fn anonymize(
         .min()
         .unwrap_or(0);
     let rebase = |t: u64| t.saturating_sub(first_ns).saturating_add(REBASED_START_NS);
+    // `--out outbox/x` with no `outbox/` yet: made (the copy itself is
+    // created owner-only by the writer).
+    if let Some(parent) = dst.parent().filter(|p| !p.as_os_str().is_empty())
+        && !parent.is_dir()
+    {
+        fs::create_dir_all(parent).map_err(io_err(parent))?;
+    }
     let mut writer = SessionWriter::create(dst, &rig, &options.id)?;
     let day = m.created.get(..10).unwrap_or("1970-01-01");
     writer.set_created(format!("{day}T00:00:00Z"))?;
