@@ -241,6 +241,35 @@ fn a_rigidly_moved_box_is_registered_exactly_from_a_rigid_init() {
     assert!(e.max < 2e-3, "max vertex error {} m", e.max);
 }
 
+#[test]
+fn reverse_queries_are_capped_by_max_reverse_points() {
+    // A box of 486 vertices against 20,000 exact surface samples, reverse
+    // pairs from every target point: uncapped, nearly every sample makes a
+    // pair; capped at 1,000 queries, at most 1,000 reverse pairs are kept.
+    let mesh = box_mesh(Vec3::new(-0.1, -0.15, -0.05), Vec3::new(0.1, 0.15, 0.05), 8);
+    let nv = mesh.positions.len();
+    let sample = sample_surface(&mesh, 20_000, 0.0, 5);
+    let kept_first = |cap: usize| {
+        let mut solver = LarapSolver::new(
+            &mesh,
+            LarapOptions {
+                reverse_correspondences: true,
+                reverse_stride: 1,
+                max_reverse_points: cap,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let r = solver.register(&sample.cloud, None, &[]).unwrap();
+        r.iterations.iter().map(|it| it.kept).max().unwrap_or(0)
+    };
+    let (uncapped, capped) = (kept_first(0), kept_first(1_000));
+    eprintln!("kept: uncapped {uncapped}, capped {capped} ({nv} vertices)");
+    assert!(uncapped > nv + 15_000, "uncapped kept {uncapped}");
+    assert!(capped <= nv + 1_000, "capped kept {capped}");
+    assert!(capped > nv + 500, "capped kept {capped}");
+}
+
 /// The assets, or a failure saying how to get them.
 fn shaper() -> Shaper {
     let assets = Assets::locate()
@@ -567,42 +596,34 @@ fn articulated_start_on_rest_pose_people() {
             &truth,
             100 + index as u64,
         );
-        // Measured (docs/larap.md, registration_options(): reverse pairs
-        // from every 8th point): articulated 9.6-10.3 mm mean; with LARAP
-        // 8.3 / 6.2 / 8.4 mm mean, 20.5 / 24.6 / 25.0 mm p95, surface
-        // 0.75-0.84 mm. Person 2's p95 sits in the legs (29 mm: longer legs
-        // than the template's, the thigh–knee slide LBS + one scale per
-        // bone does not take out).
+        // Measured (docs/larap.md; registration_options(), length scales on
+        // the limbs, hips, shoulders and feet): articulated 8.2 / 10.1 /
+        // 8.9 mm mean; with LARAP 7.48 / 6.27 / 8.00 mm mean, 19.6 / 24.2 /
+        // 24.0 mm p95, surface 0.74-0.85 mm (every scale uniform: p95 20.5 /
+        // 24.6 / 25.0 mm). The issue's goal, for every person:
         assert!(
-            fa.vertex.mean < 0.012,
+            f1.vertex.mean < 0.010 && f1.vertex.p95 < 0.025 && f1.surface.mean < 0.002,
+            "person {index}: issue goal (mean < 10, p95 < 25, surface < 2 mm): {} / {} / {} m",
+            f1.vertex.mean,
+            f1.vertex.p95,
+            f1.surface.mean
+        );
+        // Guards at the measured figures.
+        assert!(
+            fa.vertex.mean < 0.0115,
             "person {index}: articulated mean {} m",
             fa.vertex.mean
         );
         assert!(
-            f1.vertex.mean < 0.0095,
+            f1.vertex.mean < 0.009,
             "person {index}: mean {} m",
             f1.vertex.mean
-        );
-        assert!(
-            f1.vertex.p95 < 0.029,
-            "person {index}: p95 {} m",
-            f1.vertex.p95
         );
         assert!(
             f1.surface.mean < 0.0012,
             "person {index}: surface {} m",
             f1.surface.mean
         );
-        // The issue's goal holds for person 0 (measured 8.3 mm / 20.5 mm);
-        // person 1 reaches 6.2 mm / 24.6 mm and person 2 8.4 mm / 25.0 mm
-        // (too close to the 25 mm bar to assert): guarded above, the bar
-        // stays the goal (docs/larap.md, "Figures").
-        if index == 0 {
-            assert!(
-                f1.vertex.mean < 0.010 && f1.vertex.p95 < 0.025,
-                "person {index}: issue goal"
-            );
-        }
     }
 }
 
@@ -635,26 +656,22 @@ fn articulated_start_on_posed_people() {
             &truth,
             200 + index as u64,
         );
-        // Measured (docs/larap.md): bbox + LARAP 19-34 mm mean; articulated
-        // + LARAP 7.9 / 7.4 / 8.5 mm mean, 21.2 / 27.5 / 24.7 mm p95, surface
-        // 0.75-0.87 mm. The issue's goal holds for person 0 (asserted
-        // below); person 2 is too close to 25 mm, person 1 misses it (torso
-        // 22 mm, legs 19 mm).
-        if index == 0 {
-            assert!(
-                f1.vertex.mean < 0.010 && f1.vertex.p95 < 0.025,
-                "person {index}: issue goal"
-            );
-        }
+        // Measured (docs/larap.md; length scales on the limbs, hips,
+        // shoulders and feet): bbox + LARAP 19-34 mm mean; articulated +
+        // LARAP 7.28 / 6.46 / 8.16 mm mean, 20.3 / 24.4 / 23.7 mm p95,
+        // surface 0.75-0.87 mm (every scale uniform: p95 21.2 / 27.5 /
+        // 24.7 mm). The issue's goal, for every person:
         assert!(
-            f1.vertex.mean < 0.0095,
-            "person {index}: mean {} m",
-            f1.vertex.mean
+            f1.vertex.mean < 0.010 && f1.vertex.p95 < 0.025 && f1.surface.mean < 0.002,
+            "person {index}: issue goal (mean < 10, p95 < 25, surface < 2 mm): {} / {} / {} m",
+            f1.vertex.mean,
+            f1.vertex.p95,
+            f1.surface.mean
         );
         assert!(
-            f1.vertex.p95 < 0.029,
-            "person {index}: p95 {} m",
-            f1.vertex.p95
+            f1.vertex.mean < 0.009,
+            "person {index}: mean {} m",
+            f1.vertex.mean
         );
         assert!(
             f1.vertex.mean < 0.7 * f0.vertex.mean,
@@ -662,11 +679,10 @@ fn articulated_start_on_posed_people() {
             f1.vertex.mean,
             f0.vertex.mean
         );
-        // Guard: measured 9.4 / 12.1 / 9.8 mm with the subsampled
-        // articulated stages (every 8th / 4th / 2nd vertex, 10k reverse
-        // points; 11.8 mm for person 1 with every vertex).
+        // Guard: measured 7.8 / 10.5 / 9.2 mm (uniform scales: 9.4 / 12.1 /
+        // 9.8 mm).
         assert!(
-            fa.vertex.mean < 0.0125,
+            fa.vertex.mean < 0.0115,
             "person {index}: articulated mean {} m",
             fa.vertex.mean
         );

@@ -1,6 +1,6 @@
 //! Articulated ICP (DESIGN §5, LARAP's initialisation): the template's own
 //! skeleton and linear-blend skinning posed to a target cloud — pose only
-//! (plus, optionally, one uniform scale per bone), no shape — so that LARAP
+//! (plus, optionally, one scale per bone), no shape — so that LARAP
 //! afterwards only explains shape and small pose residuals.
 //!
 //! Model. Rest vertices `v_i`, rest heads `h_k`, LBS weights `w_ij`. Each
@@ -10,7 +10,15 @@
 //! `G_k = G_parent · T(h_k) · s_k Q_k · T(−h_k)` (`G_parent` of the root:
 //! translation by `t`), so a bone's rotation and scale carry its subtree
 //! along. Skinned vertex: `v'_i = Σ_j w_ij G_j v_i`; posed joint
-//! `p_k = G_k h_k`.
+//! `p_k = G_k h_k`. That is [`BoneScale::Uniform`]; with a length stretch
+//! ([`BoneScale::Length`], the default for the limbs) the bone's frame is
+//! `M_k = M_parent · T(d_k + h_k) · Q_k · T(−h_k)` and its skinning transform
+//! `G_k = M_k · T(h_k) S_k T(−h_k)`, `S_k = I + (s_k − 1) a_k a_kᵀ` along its
+//! rest axis `a_k`, `d_k = (s_parent − 1)(a_parent·(h_k − h_parent)) a_parent`
+//! when the parent is stretched (0 otherwise); the subtree hangs on `M_k`.
+//! The scale's Jacobian is then `M_k's linear part · a_k (a_k·(v − h_k)) s_k`
+//! on the bone's own vertices and `· a_k (a_k·(h_c − h_k)) s_k` (a
+//! translation) below its child `c`.
 //!
 //! Increments (Gauss-Newton on the manifold). A rotation `δω_k` about the
 //! posed joint in the posed world frame and a log-scale `δσ_k` about it,
@@ -121,14 +129,60 @@ pub struct ArticulatedOptions {
     pub reverse_weight: f64,
     /// Pose prior on each non-root bone's rotation (m² per rad²).
     pub prior_rotation: f64,
-    /// Per-bone uniform scale as an unknown (subtree-inherited).
+    /// Per-bone scale as an unknown (see [`BoneScale`] for how it acts).
     pub bone_scales: bool,
+    /// How a non-root bone's scale acts: uniform and inherited by the
+    /// subtree, or along the bone's axis only.
+    pub scale_mode: BoneScale,
     /// Prior on each non-root log-scale (m² per unit²).
     pub prior_scale: f64,
     /// A stage ends when the relative energy decrease of an iteration is
     /// below this.
     pub tolerance: f64,
 }
+
+/// How the scale `s_k = exp(σ_k)` of a non-root bone acts (the root's is
+/// always one uniform scale of the whole body).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum BoneScale {
+    /// A uniform scale about the bone's head, inherited by its subtree: a
+    /// longer thigh is also a thicker thigh, and a thicker, longer leg below.
+    Uniform,
+    /// A stretch along the bone's rest axis `a_k` (head → tail) about its
+    /// head, `S_k = I + (s_k − 1) a_k a_kᵀ`, not inherited: the children only
+    /// move with the stretched bone's axial extent (their heads shift by
+    /// `(s_k − 1) (a_k·(h_c − h_k)) a_k`). Girth is left to LARAP. (Normals
+    /// are carried by the linear map, not its inverse transpose: exact for
+    /// `s_k = 1`, a few degrees off at 10 % stretch, only used for pruning.)
+    Length,
+    /// [`BoneScale::Length`] for the named bones, [`BoneScale::Uniform`] for
+    /// the others.
+    LengthOf(Vec<String>),
+}
+
+/// The cmu_mb bones whose scale is a length stretch by default: thighs,
+/// shins, upper arms, forearms and feet (tubes whose girth LARAP fits), and
+/// the hip and shoulder offsets (pelvis and shoulder width). The trunk
+/// (LowerBack, Spine, Spine1), neck, head, hands and toes keep a uniform
+/// scale. Measured (docs/larap.md): worst p95 of the six test cases 27.5 mm
+/// (every scale uniform) → 24.4 mm; LowerBack as a length bone helps
+/// person 2 (24.0 → 22.0 mm) and costs posed person 1 (24.4 → 30.9 mm).
+pub const CMU_MB_LENGTH_BONES: &[&str] = &[
+    "LeftUpLeg",
+    "LeftLeg",
+    "RightUpLeg",
+    "RightLeg",
+    "LeftArm",
+    "LeftForeArm",
+    "RightArm",
+    "RightForeArm",
+    "LHipJoint",
+    "RHipJoint",
+    "LeftShoulder",
+    "RightShoulder",
+    "LeftFoot",
+    "RightFoot",
+];
 
 /// The cmu_mb bones freed in the middle stage: torso, neck, head and limbs
 /// (no hands, fingers or toes).
@@ -160,7 +214,8 @@ impl Default for ArticulatedOptions {
     /// (8 cm, 10, every 4th), every bone (4 cm, 10, every 2nd); 60° normals,
     /// point-to-point weight 0.1, reverse correspondences on (every 4th
     /// point, at most 10,000, weight 1), rotation prior 1e-6, bone scales on
-    /// with prior 1e-4, tolerance 1e-4.
+    /// with prior 1e-4 (length stretches of [`CMU_MB_LENGTH_BONES`], uniform
+    /// scales elsewhere), tolerance 1e-4.
     fn default() -> Self {
         let major: Vec<String> = CMU_MB_MAJOR_BONES.iter().map(|s| s.to_string()).collect();
         ArticulatedOptions {
@@ -195,6 +250,9 @@ impl Default for ArticulatedOptions {
             reverse_weight: 1.0,
             prior_rotation: 1e-6,
             bone_scales: true,
+            scale_mode: BoneScale::LengthOf(
+                CMU_MB_LENGTH_BONES.iter().map(|s| s.to_string()).collect(),
+            ),
             prior_scale: 1e-4,
             tolerance: 1e-4,
         }
@@ -266,16 +324,28 @@ pub struct ArticulatedIcp {
     parents: Vec<Option<usize>>,
     names: Vec<String>,
     bone_rotations: Vec<DMat3>,
+    /// Per bone, its rest axis head → tail (unit, world).
+    axes: Vec<DVec3>,
+    /// Per bone, `a_parent · (h_k − h_parent)`: how far along its parent's
+    /// axis its head sits (m; 0 for the root).
+    axial_offsets: Vec<f64>,
     /// Per bone: itself then its ancestors up to the root.
     chains: Vec<Vec<usize>>,
+    /// Per bone: its scale is a length stretch ([`BoneScale`]; never the
+    /// root).
+    length_bones: Vec<bool>,
     weights: SkinWeights,
     options: ArticulatedOptions,
 }
 
-/// Per-bone similarity transforms of a pose.
+/// Per-bone transforms of a pose: the skinning transforms
+/// `G_k x = lin_k x + off_k` and the linear part of the frames `M_k` the
+/// subtree hangs on (equal to `lin_k` for uniform scales; without the bone's
+/// own stretch for length scales).
 struct Fk {
     lin: Vec<DMat3>,
     off: Vec<DVec3>,
+    frame_lin: Vec<DMat3>,
     /// Rotation part of each bone's linear map.
     rot: Vec<DMat3>,
     joints: Vec<DVec3>,
@@ -348,6 +418,26 @@ impl ArticulatedIcp {
             }
             chains.push(chain);
         }
+        let axes: Vec<DVec3> = skeleton
+            .bones
+            .iter()
+            .map(|b| {
+                let a = (b.tail - b.head).normalize_or_zero();
+                if a == DVec3::ZERO {
+                    b.bone_to_world.rotation * DVec3::Y
+                } else {
+                    a
+                }
+            })
+            .collect();
+        let axial_offsets = skeleton
+            .bones
+            .iter()
+            .map(|b| {
+                b.parent
+                    .map_or(0.0, |p| axes[p].dot(b.head - skeleton.bones[p].head))
+            })
+            .collect();
         let model = ArticulatedIcp {
             rest: rest_positions.iter().map(|p| p.as_dvec3()).collect(),
             rest_normals: rest_normals.iter().map(|n| n.as_dvec3()).collect(),
@@ -359,12 +449,14 @@ impl ArticulatedIcp {
                 .iter()
                 .map(|b| b.bone_to_world.rotation)
                 .collect(),
+            axes,
+            axial_offsets,
             chains,
+            length_bones: Vec::new(),
             weights: weights.clone(),
             options,
         };
-        model.check_options()?;
-        Ok(model)
+        model.resolve()
     }
 
     /// The options.
@@ -377,12 +469,27 @@ impl ArticulatedIcp {
         &self,
         options: ArticulatedOptions,
     ) -> Result<ArticulatedIcp, ArticulatedError> {
-        let model = ArticulatedIcp {
+        ArticulatedIcp {
             options,
             ..self.clone()
-        };
-        model.check_options()?;
-        Ok(model)
+        }
+        .resolve()
+    }
+
+    /// Checks the options and derives the per-bone scale kinds.
+    fn resolve(mut self) -> Result<ArticulatedIcp, ArticulatedError> {
+        self.check_options()?;
+        self.length_bones = (0..self.names.len())
+            .map(|k| {
+                self.parents[k].is_some()
+                    && match &self.options.scale_mode {
+                        BoneScale::Uniform => false,
+                        BoneScale::Length => true,
+                        BoneScale::LengthOf(list) => list.iter().any(|b| *b == self.names[k]),
+                    }
+            })
+            .collect();
+        Ok(self)
     }
 
     fn check_options(&self) -> Result<(), ArticulatedError> {
@@ -434,6 +541,17 @@ impl ArticulatedIcp {
                 }
             }
         }
+        if let BoneScale::LengthOf(list) = &o.scale_mode {
+            for name in list {
+                if !self.names.iter().any(|n| n == name) {
+                    return bad(
+                        "scale_mode".into(),
+                        "bone names of the skeleton",
+                        name.clone(),
+                    );
+                }
+            }
+        }
         Ok(())
     }
 
@@ -448,21 +566,56 @@ impl ArticulatedIcp {
         let mut fk = Fk {
             lin: Vec::with_capacity(n),
             off: Vec::with_capacity(n),
+            frame_lin: Vec::with_capacity(n),
             rot: Vec::with_capacity(n),
             joints: Vec::with_capacity(n),
         };
+        // Translation of each frame M_k.
+        let mut frame_off: Vec<DVec3> = Vec::with_capacity(n);
         for k in 0..n {
-            let (lp, cp, rp) = match self.parents[k] {
-                Some(p) => (fk.lin[p], fk.off[p], fk.rot[p]),
-                None => (DMat3::IDENTITY, pose.translation, DMat3::IDENTITY),
-            };
             let q = DMat3::from_quat(pose.rotations[k].normalize());
-            let sq = q * pose.log_scales[k].exp();
             let h = self.heads[k];
-            fk.lin.push(lp * sq);
-            fk.off.push(lp * (h - sq * h) + cp);
+            let s = pose.log_scales[k].exp();
+            // M_k = M_p · T(d + h) Q_k (s_k if uniform) T(−h), the head
+            // shifted by d when the parent's scale is a length stretch.
+            let (lp, cp, rp, d) = match self.parents[k] {
+                Some(p) => {
+                    let d = if self.length_bones[p] {
+                        self.axes[p] * ((pose.log_scales[p].exp() - 1.0) * self.axial_offsets[k])
+                    } else {
+                        DVec3::ZERO
+                    };
+                    (fk.frame_lin[p], frame_off[p], fk.rot[p], d)
+                }
+                None => (
+                    DMat3::IDENTITY,
+                    pose.translation,
+                    DMat3::IDENTITY,
+                    DVec3::ZERO,
+                ),
+            };
+            let joint = lp * (d + h) + cp;
+            if self.length_bones[k] {
+                // G_k = M_k · T(h) S_k T(−h).
+                let m_lin = lp * q;
+                let m_off = joint - m_lin * h;
+                let a = self.axes[k];
+                let stretch =
+                    DMat3::IDENTITY + DMat3::from_cols(a * a.x, a * a.y, a * a.z) * (s - 1.0);
+                fk.lin.push(m_lin * stretch);
+                fk.off.push(m_lin * (h - stretch * h) + m_off);
+                fk.frame_lin.push(m_lin);
+                frame_off.push(m_off);
+            } else {
+                let m_lin = lp * q * s;
+                let m_off = joint - m_lin * h;
+                fk.lin.push(m_lin);
+                fk.off.push(m_off);
+                fk.frame_lin.push(m_lin);
+                frame_off.push(m_off);
+            }
             fk.rot.push(rp * q);
-            fk.joints.push(lp * h + cp);
+            fk.joints.push(joint);
         }
         fk
     }
@@ -783,58 +936,103 @@ impl ArticulatedIcp {
             .fold(
                 || (vec![0.0; n * n], vec![0.0; n]),
                 |(mut jtj, mut jtr), p| {
-                    // u_ik per bone on the vertex's chains.
-                    let mut us: Vec<(usize, DVec3)> = Vec::with_capacity(16);
+                    // Per bone on the vertex's chains: u_ik (the rotation's
+                    // lever) and the scale's displacement ∂v'/∂σ_k.
+                    let mut us: Vec<(usize, DVec3, DVec3)> = Vec::with_capacity(16);
+                    let v = self.rest[p.vertex];
                     for inf in self.weights.vertex(p.vertex) {
                         let j = inf.bone as usize;
-                        let g = fk.lin[j] * self.rest[p.vertex] + fk.off[j];
+                        let g = fk.lin[j] * v + fk.off[j];
+                        let mut below: Option<usize> = None;
                         for &k in &self.chains[j] {
                             let u = (g - fk.joints[k]) * inf.weight;
+                            let us_k = if !self.length_bones[k] {
+                                u
+                            } else {
+                                let a = self.axes[k];
+                                let along = match below {
+                                    None => a.dot(v - self.heads[k]),
+                                    Some(c) => self.axial_offsets[c],
+                                };
+                                fk.frame_lin[k]
+                                    * a
+                                    * (along * pose.log_scales[k].exp() * inf.weight)
+                            };
                             match us.iter_mut().find(|e| e.0 == k) {
-                                Some(e) => e.1 += u,
-                                None => us.push((k, u)),
+                                Some(e) => {
+                                    e.1 += u;
+                                    e.2 += us_k;
+                                }
+                                None => us.push((k, u, us_k)),
                             }
+                            below = Some(k);
                         }
                     }
+                    // The pair's energy w [(n·d)² + w_pt |d|²] as three
+                    // orthogonal rows: n̂ with weight w (|n|² + w_pt), and two
+                    // tangents with w w_pt (the same quadratic form).
                     let d = posed[p.vertex] - p.target;
+                    let n_sq = p.normal.length_squared();
+                    let n_unit = if n_sq > 0.0 {
+                        p.normal / n_sq.sqrt()
+                    } else {
+                        DVec3::X
+                    };
+                    let (t1, t2) = n_unit.any_orthonormal_pair();
                     let rows = [
-                        (p.normal, p.normal.dot(d), p.weight),
-                        (DVec3::X, d.x, p.weight * wpt),
-                        (DVec3::Y, d.y, p.weight * wpt),
-                        (DVec3::Z, d.z, p.weight * wpt),
+                        (n_unit, p.weight * (n_sq + wpt)),
+                        (t1, p.weight * wpt),
+                        (t2, p.weight * wpt),
                     ];
+                    let nrows = if wpt > 0.0 { 3 } else { 1 };
+                    // The active unknowns this pair touches (one pattern
+                    // for all rows) and each row's Jacobian entries.
                     let mut idx: Vec<usize> = Vec::with_capacity(3 + 4 * us.len());
-                    let mut val: Vec<f64> = Vec::with_capacity(3 + 4 * us.len());
-                    for (dir, r, w) in rows {
-                        if w == 0.0 {
-                            continue;
-                        }
-                        idx.clear();
-                        val.clear();
-                        for a in 0..3 {
-                            idx.push(a);
-                            val.push(dir[a]);
-                        }
-                        for &(k, u) in &us {
+                    let mut val: [Vec<f64>; 3] =
+                        std::array::from_fn(|_| Vec::with_capacity(3 + 4 * us.len()));
+                    for a in 0..3 {
+                        idx.push(a);
+                    }
+                    for &(k, _, _) in &us {
+                        let base = 3 + 4 * k;
+                        idx.extend((base..base + 4).filter(|&x| active[x]));
+                    }
+                    for (r, &(dir, _)) in rows.iter().enumerate().take(nrows) {
+                        let vals = &mut val[r];
+                        vals.extend_from_slice(&[dir.x, dir.y, dir.z]);
+                        for &(k, u, us_k) in &us {
                             let base = 3 + 4 * k;
                             let c = u.cross(dir);
                             for a in 0..3 {
                                 if active[base + a] {
-                                    idx.push(base + a);
-                                    val.push(c[a]);
+                                    vals.push(c[a]);
                                 }
                             }
                             if active[base + 3] {
-                                idx.push(base + 3);
-                                val.push(dir.dot(u));
+                                vals.push(dir.dot(us_k));
                             }
                         }
+                    }
+                    // Jᵀr, and JᵀWJ on one triangle (each unordered pair of
+                    // entries once, mirrored after the reduction).
+                    for (r, &(dir, w)) in rows.iter().enumerate().take(nrows) {
+                        let wr = w * dir.dot(d);
                         for (x, &a) in idx.iter().enumerate() {
-                            let wa = w * val[x];
-                            jtr[a] += wa * r;
-                            let row = &mut jtj[a * n..(a + 1) * n];
-                            for (y, &b) in idx.iter().enumerate() {
-                                row[b] += wa * val[y];
+                            jtr[a] += wr * val[r][x];
+                        }
+                    }
+                    let (w0, w1) = (rows[0].1, rows[1].1);
+                    for x in 0..idx.len() {
+                        let row = &mut jtj[idx[x] * n..(idx[x] + 1) * n];
+                        if nrows == 3 {
+                            let (a0, a1, a2) = (w0 * val[0][x], w1 * val[1][x], w1 * val[2][x]);
+                            for y in x..idx.len() {
+                                row[idx[y]] += a0 * val[0][y] + a1 * val[1][y] + a2 * val[2][y];
+                            }
+                        } else {
+                            let a0 = w0 * val[0][x];
+                            for y in x..idx.len() {
+                                row[idx[y]] += a0 * val[0][y];
                             }
                         }
                     }
@@ -849,6 +1047,14 @@ impl ArticulatedIcp {
                     (a, b)
                 },
             );
+        // Each off-diagonal pair was added to one of its two slots.
+        for i in 0..n {
+            for j in i + 1..n {
+                let v = jtj[i * n + j] + jtj[j * n + i];
+                jtj[i * n + j] = v;
+                jtj[j * n + i] = v;
+            }
+        }
         // Priors: residual log Q_k + R_parentᵀ δω_k, and σ_k + δσ_k.
         for k in 1..self.heads.len() {
             let base = 3 + 4 * k;
@@ -970,11 +1176,154 @@ mod tests {
                     vertex_stride: 1,
                 }],
                 tolerance: 1e-9,
+                scale_mode: BoneScale::Uniform,
                 ..Default::default()
             },
         )
         .unwrap();
         (model, positions)
+    }
+
+    /// A three-bone chain along +Y (0 → 0.7 → 1.4 → 2 m) around the same
+    /// elliptic tube, blended ±0.1 m about each joint, with `mode` scales.
+    fn chain3(mode: BoneScale) -> ArticulatedIcp {
+        let text = r#"{
+          "a": {"head": {"strategy": "VERTEX", "vertex_index": 0},
+                "tail": {"strategy": "VERTEX", "vertex_index": 1}, "parent": "", "roll": 0.0},
+          "b": {"head": {"strategy": "VERTEX", "vertex_index": 1},
+                "tail": {"strategy": "VERTEX", "vertex_index": 2}, "parent": "a", "roll": 0.0},
+          "c": {"head": {"strategy": "VERTEX", "vertex_index": 2},
+                "tail": {"strategy": "VERTEX", "vertex_index": 3}, "parent": "b", "roll": 0.0}
+        }"#;
+        let rig = RigFile::parse(text, "chain3").unwrap();
+        let joints = [0.0, 0.7, 1.4, 2.0];
+        let heads: Vec<DVec3> = joints[..3].iter().map(|&y| DVec3::Y * y).collect();
+        let tails: Vec<DVec3> = joints[1..].iter().map(|&y| DVec3::Y * y).collect();
+        let sk = Skeleton::from_joints(&rig, &heads, &tails).unwrap();
+        let mut positions = Vec::new();
+        let mut lists = Vec::new();
+        for i in 0..=200 {
+            let y = i as f64 * 0.01;
+            for a in 0..8 {
+                let angle = a as f64 * std::f64::consts::FRAC_PI_4;
+                positions.push(Vec3::new(
+                    (0.15 * angle.cos()) as f32,
+                    y as f32,
+                    (0.06 * angle.sin()) as f32,
+                ));
+                // Partition of unity from two ramps at 0.7 and 1.4 m.
+                let r1 = ((y - 0.6) / 0.2).clamp(0.0, 1.0);
+                let r2 = ((y - 1.3) / 0.2).clamp(0.0, 1.0);
+                let w = [1.0 - r1, r1 - r2, r2];
+                lists.push(
+                    (0..3u32)
+                        .filter(|&b| w[b as usize] > 0.0)
+                        .map(|b| (b, w[b as usize]))
+                        .collect(),
+                );
+            }
+        }
+        let normals: Vec<Vec3> = positions
+            .iter()
+            .map(|p| Vec3::new(p.x / 0.0225, 0.0, p.z / 0.0036).normalize())
+            .collect();
+        let weights = SkinWeights::from_lists(lists, 3).unwrap();
+        ArticulatedIcp::new(
+            &positions,
+            &normals,
+            &sk,
+            &weights,
+            ArticulatedOptions {
+                stages: vec![ArticulatedStage {
+                    free_bones: None,
+                    scales: true,
+                    iterations: 10,
+                    max_distance_m: 0.3,
+                    vertex_stride: 1,
+                }],
+                scale_mode: mode,
+                point_to_point_weight: 0.0,
+                prior_rotation: 0.0,
+                prior_scale: 0.0,
+                ..Default::default()
+            },
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn analytic_jacobian_matches_finite_differences_for_both_scale_modes() {
+        for mode in [
+            BoneScale::Uniform,
+            BoneScale::Length,
+            BoneScale::LengthOf(vec!["b".into()]),
+            BoneScale::LengthOf(vec!["c".into()]),
+        ] {
+            let m = chain3(mode.clone());
+            let mut pose = ArticulatedPose::rest(3);
+            pose.translation = DVec3::new(0.1, -0.2, 0.05);
+            pose.rotations[0] = DQuat::from_scaled_axis(DVec3::new(0.1, 0.3, -0.2));
+            pose.rotations[1] = DQuat::from_scaled_axis(DVec3::new(0.4, -0.1, 0.2));
+            pose.rotations[2] = DQuat::from_scaled_axis(DVec3::new(-0.2, 0.3, 0.1));
+            pose.log_scales = vec![0.1, -0.05, 0.15];
+            let fk = m.forward_kinematics(&pose);
+            let (posed, _) = m.skin(&fk);
+            let active = vec![true; m.unknowns()];
+            let n = m.unknowns();
+            // Vertices blended a/b (y = 0.65), b/c (y = 1.38), on c alone
+            // (y = 1.8): every unknown moves at least one of them.
+            for v in [8 * 65 + 3, 8 * 138 + 1, 8 * 180 + 6] {
+                let pair = Pair {
+                    vertex: v,
+                    target: posed[v] + DVec3::new(0.01, 0.02, -0.03),
+                    normal: DVec3::new(0.3, 0.4, 0.866).normalize(),
+                    weight: 1.0,
+                };
+                let (jtj, jtr) = m.normal_equations(&pose, &fk, &posed, &[pair], &active);
+                let r0 = pair.normal.dot(posed[v] - pair.target);
+                let h = 1e-6;
+                for a in 0..n {
+                    let mut step = vec![0.0; n];
+                    step[a] = h;
+                    let p1 = m.apply_step(&pose, &fk, &step);
+                    let r1 = pair
+                        .normal
+                        .dot(m.skin(&m.forward_kinematics(&p1)).0[v] - pair.target);
+                    let numeric = (r1 - r0) / h;
+                    let analytic = jtr[a] / r0;
+                    assert!(
+                        (numeric - analytic).abs() < 1e-4,
+                        "{mode:?}, vertex {v}, unknown {a}: numeric {numeric}, analytic {analytic}"
+                    );
+                    assert!((jtj[a * n + a] - analytic * analytic).abs() < 1e-9);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_length_scale_stretches_along_the_bone_and_shifts_the_child() {
+        let m = chain3(BoneScale::Length);
+        let mut pose = ArticulatedPose::rest(3);
+        pose.log_scales[1] = 0.2f64.ln_1p(); // bone b 20 % longer
+        let got = m.posed_vertices(&pose).unwrap();
+        let rest = m.posed_vertices(&ArticulatedPose::rest(3)).unwrap();
+        // On b alone (y = 1.0, 0.3 m above b's head at 0.7): y → 0.7 + 1.2 · 0.3,
+        // girth unchanged; on c alone (y = 1.8): shifted by 0.2 · 0.7 m.
+        for a in 0..8 {
+            let (vb, vc) = (8 * 100 + a, 8 * 180 + a);
+            let db = got[vb] - rest[vb];
+            let dc = got[vc] - rest[vc];
+            assert!((db - Vec3::Y * 0.06).length() < 1e-5, "b: {db}");
+            assert!((dc - Vec3::Y * 0.14).length() < 1e-5, "c: {dc}");
+        }
+        // The root's scale stays uniform: the whole chain grows about its head.
+        let mut pose = ArticulatedPose::rest(3);
+        pose.log_scales[0] = 0.1f64.ln_1p();
+        let got = m.posed_vertices(&pose).unwrap();
+        for (g, r) in got.iter().zip(&rest) {
+            assert!((*g - *r * 1.1).length() < 1e-5, "{g} vs {r}");
+        }
     }
 
     #[test]
@@ -1102,5 +1451,14 @@ mod tests {
             e.contains("stages[0].free_bones") && e.contains("NoSuchBone"),
             "{e}"
         );
+        let e = model
+            .with_options(ArticulatedOptions {
+                scale_mode: BoneScale::LengthOf(vec!["tip".into(), "Femur".into()]),
+                ..model.options().clone()
+            })
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        assert!(e.contains("scale_mode") && e.contains("Femur"), "{e}");
     }
 }

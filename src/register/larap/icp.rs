@@ -62,6 +62,9 @@ pub struct LarapOptions {
     pub reverse_correspondences: bool,
     /// Every how many target points one reverse correspondence is made.
     pub reverse_stride: usize,
+    /// At most this many reverse queries per iteration: the stride grows
+    /// for large targets (0: no cap).
+    pub max_reverse_points: usize,
     /// Weight of a reverse correspondence.
     pub reverse_weight: f64,
     /// Weight of a landmark pair.
@@ -106,6 +109,7 @@ impl Default for LarapOptions {
             point_to_plane: true,
             reverse_correspondences: false,
             reverse_stride: 4,
+            max_reverse_points: 0,
             reverse_weight: 1.0,
             landmark_weight: 10.0,
             relative_energy_tol: 1e-3,
@@ -237,6 +241,12 @@ impl LarapSolver {
             }
         }
         let o = self.options.clone();
+        let reverse_stride = if o.max_reverse_points > 0 {
+            o.reverse_stride
+                .max(target.positions.len().div_ceil(o.max_reverse_points))
+        } else {
+            o.reverse_stride
+        };
         let tree = KdTree::build(&target.positions);
         let mut x = match init {
             Some(init) => self.fit_to_pose(init)?,
@@ -289,13 +299,13 @@ impl LarapSolver {
                     let queries: Vec<Vec3> = target
                         .positions
                         .iter()
-                        .step_by(o.reverse_stride)
+                        .step_by(reverse_stride)
                         .copied()
                         .collect();
                     let rhits = vtree.nearest_batch(&queries);
                     for (q, hit) in rhits.iter().enumerate() {
                         let Some(hit) = hit else { continue };
-                        let ti = q * o.reverse_stride;
+                        let ti = q * reverse_stride;
                         if hit.dist_sq > max_d_sq || vn[hit.index].dot(normals[ti]) < cos_max {
                             continue;
                         }
