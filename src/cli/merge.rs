@@ -107,6 +107,14 @@ fn print_summary(report: &MergeReport, out: &Path, report_file: &Path) {
         "  {} iterations, {:?}",
         report.iterations, report.termination
     );
+    if report.kept_recorded {
+        println!(
+            "  kept the recorded calibration: the refinement reached {:.1} mm, not {:.0} % below {:.1} mm",
+            report.refined_rmse_mm,
+            100.0 * report.options.min_rmse_gain,
+            report.before.inlier_rmse_mm
+        );
+    }
     println!("  camera  points  correction        overlap  residual");
     for c in &report.cameras {
         let correction = if c.fixed {

@@ -121,10 +121,24 @@ pub struct MultiviewOptions {
     /// as measured in the merged cloud.
     #[serde(default)]
     pub denoise: bool,
+    /// The refined poses are applied only when they lower the views' inlier
+    /// RMSE (at the last stage's distance) by at least this fraction of its
+    /// value under the input poses; otherwise the input (recorded) poses are
+    /// kept and [`MultiviewResult::kept_input`] says so. 0 always applies
+    /// them. Measured (docs/registration.md): with exact extrinsics the
+    /// refinement changes the RMSE by −0.4 % to +1.1 % while moving cameras
+    /// by 2 mm (640×480), 14 mm (320×240) and 100 mm (160×120, degenerate);
+    /// a 0.3° / 3 mm calibration error lowers it by 27-42 %.
+    #[serde(default = "default_min_rmse_gain")]
+    pub min_rmse_gain: f64,
 }
 
 fn default_incidence() -> f64 {
     90.0
+}
+
+fn default_min_rmse_gain() -> f64 {
+    0.10
 }
 
 impl Default for MultiviewOptions {
@@ -159,6 +173,7 @@ impl Default for MultiviewOptions {
             objective: Objective::PointToPlane,
             plane: default_plane(),
             denoise: true,
+            min_rmse_gain: default_min_rmse_gain(),
         }
     }
 }
@@ -182,6 +197,13 @@ impl MultiviewOptions {
                 field: "max_incidence_deg".into(),
                 value: self.max_incidence_deg,
                 expected: "an angle in (0, 90] degrees",
+            });
+        }
+        if !(0.0..1.0).contains(&self.min_rmse_gain) {
+            return Err(RegisterError::BadOption {
+                field: "min_rmse_gain".into(),
+                value: self.min_rmse_gain,
+                expected: "a fraction in [0, 1)",
             });
         }
         if self.max_points_per_view == 0 {
@@ -257,8 +279,15 @@ pub struct MultiviewResult {
     pub termination: Termination,
     /// Agreement of the input poses.
     pub before: AlignmentStats,
-    /// Agreement of the corrected poses.
+    /// Agreement of the corrected poses (of the input poses when they were
+    /// kept).
     pub after: AlignmentStats,
+    /// The refinement did not lower the RMSE by
+    /// [`MultiviewOptions::min_rmse_gain`]: the input poses were kept (every
+    /// correction the identity). `refined_rmse_mm` is what it reached.
+    pub kept_input: bool,
+    /// Inlier RMSE the refined poses reached (mm), applied or not.
+    pub refined_rmse_mm: f64,
 }
 
 /// The views prepared once: trees, strides and options in one place.
@@ -738,8 +767,20 @@ pub fn refine_views(
         termination,
     } = solve_joint(&shots, n, fixed_index, options);
     let [Shot { problem, .. }] = shots;
-    let final_eqs = problem.pair_equations(&deltas, final_distance, &last_stage.kernel);
-    let after = problem.stats(&final_eqs, final_distance, min);
+    let mut final_eqs = problem.pair_equations(&deltas, final_distance, &last_stage.kernel);
+    let mut after = problem.stats(&final_eqs, final_distance, min);
+    let refined_rmse_mm = after.inlier_rmse_mm;
+    // Keep the input poses unless the refinement measurably improved the
+    // agreement (the refinement is biased on sparse, noisy overlap strips).
+    let gained = after.inlier_rmse_mm <= (1.0 - options.min_rmse_gain) * before.inlier_rmse_mm;
+    let kept_input = options.min_rmse_gain > 0.0 && !gained;
+    let deltas = if kept_input {
+        final_eqs = problem.pair_equations(&identity, final_distance, &last_stage.kernel);
+        after = before;
+        identity.clone()
+    } else {
+        deltas
+    };
     let camera_to_world: Vec<RigidTransform> = views
         .iter()
         .zip(&deltas)
@@ -786,6 +827,8 @@ pub fn refine_views(
         termination,
         before,
         after,
+        kept_input,
+        refined_rmse_mm,
     })
 }
 
@@ -1228,8 +1271,16 @@ pub struct MergeReport {
     pub termination: Termination,
     /// Agreement of the recorded poses.
     pub before: AlignmentStats,
-    /// Agreement of the corrected poses.
+    /// Agreement of the corrected poses (of the recorded ones when kept).
     pub after: AlignmentStats,
+    /// The refinement did not lower the views' RMSE by
+    /// [`MultiviewOptions::min_rmse_gain`], so the recorded extrinsics were
+    /// kept (every correction zero).
+    #[serde(default)]
+    pub kept_recorded: bool,
+    /// Inlier RMSE the refined poses reached (mm), applied or not.
+    #[serde(default)]
+    pub refined_rmse_mm: f64,
     /// Per camera, in rig order.
     pub cameras: Vec<CameraReport>,
     /// Points of the merged cloud.
@@ -1292,6 +1343,8 @@ pub fn merge_shot(
             termination: result.termination,
             before: result.before,
             after: result.after,
+            kept_recorded: result.kept_input,
+            refined_rmse_mm: result.refined_rmse_mm,
             cameras: result.cameras,
             merged_points: result.merged.len(),
             options: options.clone(),
