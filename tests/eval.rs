@@ -23,9 +23,10 @@ use scanbooth::eval::pose_invariance::{
     PoseInvarianceOptions, PoseInvarianceReport, pose_invariance,
 };
 use scanbooth::eval::variance::{VarianceReport, variance};
-use scanbooth::eval::{EvalError, quiet};
+use scanbooth::eval::{EvalError, mean_distance_mm, quiet};
 use scanbooth::geom::TriMesh;
 use scanbooth::io::ply::{PlyEncoding, write_mesh_ply};
+use scanbooth::model::scape::ScapeFeatures;
 use std::sync::OnceLock;
 use std::time::Instant;
 
@@ -70,8 +71,8 @@ fn report() -> &'static GeneralizationReport {
         .unwrap();
         for c in &r.curves {
             eprintln!(
-                "{:>7}: mean only {:.2} mm; M=1 {:.2}, M=5 {:.2}, M=10 {:.2}, M={} {:.2} mm",
-                c.encoding.name(),
+                "{:>11}: mean only {:.2} mm; M=1 {:.2}, M=5 {:.2}, M=10 {:.2}, M={} {:.2} mm",
+                c.label(),
                 c.mean_only_mm,
                 c.errors_mm[0],
                 c.errors_mm[4],
@@ -142,11 +143,12 @@ fn clustering_report() -> &'static ClusteringReport {
 }
 
 /// The ordering. Measured here (36 people, M = 10): local 1.86,
-/// global 3.64, SCAPE 11.4, vertex 18.1 mm — the skeletal encodings beat
-/// both; SCAPE (pose-aware) beats the vertex model at M = 10 and the vertex
-/// model overtakes it from M = 14; at the largest M this population allows
-/// (23) the full ordering skeletal < vertex < SCAPE holds (3.45 / 1.34 <
-/// 6.60 < 9.85 mm).
+/// global 2.55, SCAPE 11.4, vertex 18.1, SCAPE polar 22.7 mm — the skeletal
+/// encodings beat all; our SCAPE (part-relative gradients) beats the vertex
+/// model at M = 10 and the vertex model overtakes it from M = 14; at the
+/// largest M this population allows (23) skeletal < vertex < SCAPE holds for
+/// both variants (1.98 / 1.34 < 6.60 < 9.85, 22.1 mm). The paper's variant
+/// (polar stretch only) is behind the vertex model at every M.
 #[test]
 fn skeletal_encodings_generalize_best_and_vertex_overtakes_scape() {
     let r = report();
@@ -178,12 +180,72 @@ fn skeletal_encodings_generalize_best_and_vertex_overtakes_scape() {
     for c in &r.curves {
         assert!(c.errors_mm[9] < c.mean_only_mm, "{:?}", c.encoding);
     }
-    // Vertex and SCAPE need more than 10 eigenvectors to reach the
-    // skeletal encodings' 10-eigenvector error (here: not within 23).
-    assert_eq!(r.reach.len(), 4);
+    // The paper's SCAPE (polar stretch only) is behind the vertex model at
+    // M = 10 and at 23: the ordering skeletal < vertex < SCAPE.
+    let polar = |m| r.error_at_labelled("scape-polar", m).unwrap();
+    assert!(
+        at(Vertex, 10) < polar(10) && at(Vertex, 23) < polar(23),
+        "vertex {:.2} / {:.2} vs SCAPE polar {:.2} / {:.2} mm",
+        at(Vertex, 10),
+        at(Vertex, 23),
+        polar(10),
+        polar(23)
+    );
+    // Vertex and SCAPE (both variants) need more than 10 eigenvectors to
+    // reach the skeletal encodings' 10-eigenvector error (here: not within
+    // 23).
+    assert_eq!(r.reach.len(), 6);
     for reach in &r.reach {
         assert!(reach.components.is_none_or(|m| m > 10), "{reach:?}");
     }
+}
+
+/// Where the polar variant's error comes from: its features of a mesh do
+/// not decode back to that mesh (the part rotation replaces each triangle's
+/// own), in the rest pose as well as posed, while ours (part-relative) round
+/// trips exactly. Measured on persons 0-3 of seed 3: polar rest 20.0 mm,
+/// posed 20.9 mm (mean per vertex; so the loss is mostly the rotations a
+/// change of *shape* gives the triangles, not the pose); part-relative
+/// ≤ 1e-3 mm.
+#[test]
+fn scape_polar_stretch_round_trip_is_lossy_and_part_relative_is_exact() {
+    let ctx = &world().ctx;
+    let (mut rest_sum, mut posed_sum) = (0.0, 0.0);
+    for i in 0..4 {
+        let person = ctx.people.person(i, None).unwrap();
+        for (mesh, sum) in [
+            (&person.canonical.positions, &mut rest_sum),
+            (&person.mesh.positions, &mut posed_sum),
+        ] {
+            let own = ctx.encode_scape(ScapeFeatures::PartRelative, mesh).unwrap();
+            let back = ctx
+                .decode_own_pose(EncodingKind::Scape, &own.features, &own)
+                .unwrap();
+            let exact = mean_distance_mm(&back, mesh);
+            assert!(exact < 1e-3, "person {i}: part-relative {exact} mm");
+            let own = ctx.encode_scape(ScapeFeatures::PolarStretch, mesh).unwrap();
+            assert_eq!(own.scape_features, Some(ScapeFeatures::PolarStretch));
+            let back = ctx
+                .decode_own_pose(EncodingKind::Scape, &own.features, &own)
+                .unwrap();
+            *sum += mean_distance_mm(&back, mesh) / 4.0;
+        }
+    }
+    eprintln!("SCAPE polar stretch round trip: rest {rest_sum:.2} mm, posed {posed_sum:.2} mm");
+    assert!(
+        rest_sum > 1.0 && posed_sum > 1.0,
+        "{rest_sum} / {posed_sum} mm"
+    );
+    // The polar curve cannot fall below its round-trip error by much: PCA
+    // only approximates the features.
+    let r = report();
+    let floor = r
+        .error_at_labelled("scape-polar", r.max_components)
+        .unwrap();
+    assert!(
+        floor > 0.5 * posed_sum,
+        "floor {floor} vs round trip {posed_sum} mm"
+    );
 }
 
 #[test]

@@ -6,7 +6,7 @@ use super::CliError;
 use scanbooth::body::assets::Assets;
 use scanbooth::eval::context::{EncodingKind, EvalContext};
 use scanbooth::eval::data::{Dataset, generate, load_dir};
-use scanbooth::eval::generalization::{GeneralizationOptions, generalization};
+use scanbooth::eval::generalization::{GeneralizationOptions, curve_name, generalization};
 use scanbooth::eval::output::{Written, write_all};
 use scanbooth::eval::pose_invariance::{PoseInvarianceOptions, pose_invariance};
 use scanbooth::eval::{clustering, variance};
@@ -114,8 +114,8 @@ pub fn run(args: &EvalArgs) -> Result<ExitCode, CliError> {
         );
         for c in &r.curves {
             println!(
-                "  {:<7} at M = {}: {:.2} mm",
-                c.encoding.name(),
+                "  {:<11} at M = {}: {:.2} mm",
+                c.label(),
                 r.reference_components,
                 c.errors_mm
                     .get(r.reference_components.saturating_sub(1))
@@ -126,7 +126,7 @@ pub fn run(args: &EvalArgs) -> Result<ExitCode, CliError> {
         for reach in &r.reach {
             println!(
                 "  {} reaches {}'s {:.2} mm at M = {}",
-                reach.encoding.name(),
+                curve_name(reach.encoding, reach.scape_features),
                 reach.reference.name(),
                 reach.reference_mm,
                 reach

@@ -3,7 +3,9 @@
 //! 31-bone `cmu_mb` rig and skin weights (the model's skeleton, LBS), the
 //! joint regressor and skeleton embedding, and the four encodings of the
 //! paper's Fig. 5 — vertex, global (`Unpose::BlendOfInverses`, the paper's
-//! Σ w A), local (bone offsets carried in the features) and SCAPE.
+//! Σ w A), local (bone offsets carried in the features) and SCAPE, the last
+//! in both feature variants ([`ScapeFeatures`]: ours, part-relative
+//! gradients, and the paper's polar stretch).
 //!
 //! Ground-truth bodies come from [`PeopleGenerator`] (posed by the finer
 //! 163-bone `default` rig with dual-quaternion skinning, DESIGN.md §4.2), so
@@ -24,7 +26,7 @@ use crate::model::encoding::{Encoding, PoseTarget};
 use crate::model::global::{GlobalEncoding, Unpose};
 use crate::model::instance::SkeletonEmbedding;
 use crate::model::local::LocalEncoding;
-use crate::model::scape::{ScapeEncoder, centroid, triangle_parts};
+use crate::model::scape::{ScapeEncoder, ScapeFeatures, centroid, triangle_parts};
 use crate::model::vertex::VertexEncoding;
 use crate::synth::people::PeopleGenerator;
 use glam::{DQuat, DVec3, Vec3};
@@ -48,6 +50,8 @@ pub struct EncodedInstance {
     pub frames: Option<Vec<RigidTransform>>,
     /// The input's part rotations relative to the template rest (SCAPE).
     pub part_rotations: Option<Vec<DQuat>>,
+    /// The SCAPE feature variant the features are in (`None`: not SCAPE).
+    pub scape_features: Option<ScapeFeatures>,
     /// The input's centroid (world, m): SCAPE's translation anchor.
     pub centroid: DVec3,
 }
@@ -70,8 +74,12 @@ pub struct EvalContext {
     pub global: GlobalEncoding,
     /// Local encoding (bone offsets carried).
     pub local: LocalEncoding,
-    /// SCAPE encoder (triangle parts = the cmu_mb bone of largest weight).
+    /// SCAPE encoder (triangle parts = the cmu_mb bone of largest weight),
+    /// [`ScapeFeatures::PartRelative`].
     pub scape: ScapeEncoder,
+    /// The same SCAPE encoder with [`ScapeFeatures::PolarStretch`] (the
+    /// paper's ref [15]).
+    pub scape_polar: ScapeEncoder,
     /// Rotations of the template's own instance frames (world), the rest
     /// that SCAPE's part rotations are relative to.
     template_frames: Vec<DQuat>,
@@ -156,7 +164,9 @@ impl EvalContext {
             GlobalEncoding::new(embedding.clone(), weights.clone(), Unpose::BlendOfInverses)?;
         let local = LocalEncoding::new(embedding.clone(), weights.clone(), None)?;
         let parts = triangle_parts(&weights, &template_body.triangles)?;
-        let scape = ScapeEncoder::new(&template_body, parts)?;
+        let scape = ScapeEncoder::new(&template_body, parts.clone())?;
+        let scape_polar =
+            ScapeEncoder::new(&template_body, parts)?.with_features(ScapeFeatures::PolarStretch);
         let template_frames = embedding
             .embed(&template_body.positions)?
             .bone_to_world
@@ -179,6 +189,7 @@ impl EvalContext {
             global,
             local,
             scape,
+            scape_polar,
             template_frames,
             full_follow,
         })
@@ -226,7 +237,16 @@ impl EvalContext {
             .collect())
     }
 
-    /// Encodes body vertices (world, m) with `kind`.
+    /// The SCAPE encoder of feature variant `features`.
+    pub fn scape_encoder(&self, features: ScapeFeatures) -> &ScapeEncoder {
+        match features {
+            ScapeFeatures::PartRelative => &self.scape,
+            ScapeFeatures::PolarStretch => &self.scape_polar,
+        }
+    }
+
+    /// Encodes body vertices (world, m) with `kind` (SCAPE: the default
+    /// [`ScapeFeatures::PartRelative`]).
     pub fn encode(&self, kind: EncodingKind, body: &[Vec3]) -> Result<EncodedInstance, EvalError> {
         let c = centroid(body);
         match self.encoding(kind) {
@@ -236,20 +256,31 @@ impl EvalContext {
                     features: e.features,
                     frames: e.pose.map(|p| p.bone_to_world),
                     part_rotations: None,
+                    scape_features: None,
                     centroid: c,
                 })
             }
-            None => {
-                let rot = self.part_rotations(body)?;
-                let features = self.scape.encode(body, &rot)?;
-                Ok(EncodedInstance {
-                    features,
-                    frames: None,
-                    part_rotations: Some(rot),
-                    centroid: c,
-                })
-            }
+            None => self.encode_scape(ScapeFeatures::PartRelative, body),
         }
+    }
+
+    /// Encodes body vertices (world, m) with SCAPE in feature variant
+    /// `features`, the part rotations from the mesh's embedded skeleton
+    /// ([`EvalContext::part_rotations`]).
+    pub fn encode_scape(
+        &self,
+        features: ScapeFeatures,
+        body: &[Vec3],
+    ) -> Result<EncodedInstance, EvalError> {
+        let rot = self.part_rotations(body)?;
+        let encoded = self.scape_encoder(features).encode(body, &rot)?;
+        Ok(EncodedInstance {
+            features: encoded,
+            frames: None,
+            part_rotations: Some(rot),
+            scape_features: Some(features),
+            centroid: centroid(body),
+        })
     }
 
     /// Decodes `features` (e.g. a PCA reconstruction) of `kind` into the
@@ -278,7 +309,10 @@ impl EvalContext {
                         "the instance was not encoded with SCAPE",
                     )
                 })?;
-                Ok(self.scape.decode(features, rot, own.centroid)?)
+                let variant = own.scape_features.unwrap_or_default();
+                Ok(self
+                    .scape_encoder(variant)
+                    .decode(features, rot, own.centroid)?)
             }
         }
     }

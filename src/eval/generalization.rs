@@ -9,6 +9,10 @@
 //! part rotations and centroid, vertex features are positions already.
 //! Each instance is held out exactly once; the curve is the mean over all
 //! instances.
+//!
+//! SCAPE is evaluated in both feature variants ([`ScapeFeatures`]): two
+//! curves, `scape` (ours, part-relative gradients) and `scape-polar` (the
+//! paper's ref [15]: the polar stretch only).
 
 use super::context::{EncodedInstance, EncodingKind, EvalContext};
 use super::data::Dataset;
@@ -16,6 +20,7 @@ use super::output::{Csv, cell};
 use super::plot::{Chart, Mark, Series};
 use super::{EvalError, Progress, bad, mean_distance_mm};
 use crate::model::pca::{InMemorySource, Pca};
+use crate::model::scape::ScapeFeatures;
 use glam::Vec3;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -36,7 +41,8 @@ pub struct GeneralizationOptions {
     pub max_components: usize,
     /// Seed of the fold split.
     pub seed: u64,
-    /// Which encodings (default: all four).
+    /// Which encodings (default: all four; SCAPE gives one curve per
+    /// [`ScapeFeatures`] variant).
     pub encodings: Vec<EncodingKind>,
 }
 
@@ -56,6 +62,9 @@ impl Default for GeneralizationOptions {
 pub struct Curve {
     /// The encoding.
     pub encoding: EncodingKind,
+    /// SCAPE's feature variant (`None` for the other encodings).
+    #[serde(default)]
+    pub scape_features: Option<ScapeFeatures>,
     /// `errors_mm[m − 1]`: mean per-vertex error (mm) with m eigenvectors,
     /// over every held-out instance.
     pub errors_mm: Vec<f64>,
@@ -65,11 +74,35 @@ pub struct Curve {
     pub dim: usize,
 }
 
+impl Curve {
+    /// The curve's name: the encoding's, `scape-polar` for SCAPE's
+    /// [`ScapeFeatures::PolarStretch`] variant.
+    pub fn label(&self) -> &'static str {
+        curve_label(self.encoding, self.scape_features)
+    }
+}
+
+/// `kind`'s name, `scape-polar` for SCAPE's polar-stretch variant (the
+/// label of a [`Curve`] or a [`Reach`]).
+pub fn curve_name(kind: EncodingKind, scape: Option<ScapeFeatures>) -> &'static str {
+    curve_label(kind, scape)
+}
+
+fn curve_label(kind: EncodingKind, scape: Option<ScapeFeatures>) -> &'static str {
+    match (kind, scape) {
+        (EncodingKind::Scape, Some(ScapeFeatures::PolarStretch)) => "scape-polar",
+        (k, _) => k.name(),
+    }
+}
+
 /// Where a curve reaches a reference error.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Reach {
     /// The encoding whose curve is searched.
     pub encoding: EncodingKind,
+    /// Its SCAPE feature variant (`None` for the vertex model).
+    #[serde(default)]
+    pub scape_features: Option<ScapeFeatures>,
     /// The reference encoding.
     pub reference: EncodingKind,
     /// The reference error (mm): the reference curve at
@@ -105,9 +138,18 @@ pub struct GeneralizationReport {
 }
 
 impl GeneralizationReport {
-    /// The curve of `kind`, if it was evaluated.
+    /// The curve of `kind`, if it was evaluated (SCAPE: the default
+    /// [`ScapeFeatures::PartRelative`] variant).
     pub fn curve(&self, kind: EncodingKind) -> Option<&Curve> {
-        self.curves.iter().find(|c| c.encoding == kind)
+        self.curves.iter().find(|c| {
+            c.encoding == kind && c.scape_features.unwrap_or_default() == ScapeFeatures::default()
+        })
+    }
+
+    /// The curve called `label` ([`Curve::label`]: `vertex`, `global`,
+    /// `local`, `scape`, `scape-polar`).
+    pub fn curve_labelled(&self, label: &str) -> Option<&Curve> {
+        self.curves.iter().find(|c| c.label() == label)
     }
 
     /// Error (mm) of `kind` with `m` eigenvectors (1-based).
@@ -115,14 +157,18 @@ impl GeneralizationReport {
         self.curve(kind)?.errors_mm.get(m.checked_sub(1)?).copied()
     }
 
+    /// Error (mm) of the curve called `label` with `m` eigenvectors.
+    pub fn error_at_labelled(&self, label: &str, m: usize) -> Option<f64> {
+        self.curve_labelled(label)?
+            .errors_mm
+            .get(m.checked_sub(1)?)
+            .copied()
+    }
+
     /// The table: `components` then one `<encoding>_mm` column per curve.
     pub fn to_csv(&self) -> Csv {
         let mut header = vec!["components".to_string()];
-        header.extend(
-            self.curves
-                .iter()
-                .map(|c| format!("{}_mm", c.encoding.name())),
-        );
+        header.extend(self.curves.iter().map(|c| format!("{}_mm", c.label())));
         let mut csv = Csv {
             header,
             rows: Vec::new(),
@@ -157,7 +203,7 @@ impl GeneralizationReport {
                 .iter()
                 .enumerate()
                 .map(|(i, c)| Series {
-                    name: c.encoding.name().into(),
+                    name: c.label().into(),
                     points: c
                         .errors_mm
                         .iter()
@@ -193,13 +239,26 @@ pub fn make_folds(n: usize, k: usize, seed: u64) -> Result<Vec<Vec<usize>>, Eval
     Ok(folds)
 }
 
-/// Encodes every body with `kind` (in parallel).
+/// Encodes every body with `kind` (in parallel; SCAPE: part-relative).
 pub fn encode_all(
     ctx: &EvalContext,
     kind: EncodingKind,
     bodies: &[Vec<Vec3>],
 ) -> Result<Vec<EncodedInstance>, EvalError> {
     bodies.par_iter().map(|b| ctx.encode(kind, b)).collect()
+}
+
+/// Encodes every body with SCAPE in feature variant `features` (in
+/// parallel).
+pub fn encode_all_scape(
+    ctx: &EvalContext,
+    features: ScapeFeatures,
+    bodies: &[Vec<Vec3>],
+) -> Result<Vec<EncodedInstance>, EvalError> {
+    bodies
+        .par_iter()
+        .map(|b| ctx.encode_scape(features, b))
+        .collect()
 }
 
 /// A PCA (exact, Gram) of the encoded instances `rows`.
@@ -272,9 +331,24 @@ pub fn generalization(
     let smallest_train = folds.iter().map(|f| n - f.len()).min().unwrap_or(0);
     let max_m = options.max_components.min(smallest_train.saturating_sub(1));
     let mut curves = Vec::new();
-    for &kind in &options.encodings {
+    let runs: Vec<(EncodingKind, Option<ScapeFeatures>)> = options
+        .encodings
+        .iter()
+        .flat_map(|&kind| match kind {
+            EncodingKind::Scape => ScapeFeatures::ALL
+                .iter()
+                .map(|&f| (kind, Some(f)))
+                .collect(),
+            _ => vec![(kind, None)],
+        })
+        .collect();
+    for (kind, scape_features) in runs {
         let t = std::time::Instant::now();
-        let encoded = encode_all(ctx, kind, &data.bodies)?;
+        let label = curve_label(kind, scape_features);
+        let encoded = match scape_features {
+            Some(f) => encode_all_scape(ctx, f, &data.bodies)?,
+            None => encode_all(ctx, kind, &data.bodies)?,
+        };
         let mut sums = vec![0.0; max_m + 1];
         let mut counted = 0usize;
         for (f, test) in folds.iter().enumerate() {
@@ -285,8 +359,7 @@ pub fn generalization(
                     data.source.clone(),
                     format!("fold {f}"),
                     format!(
-                        "the {} PCA of {} instances has only {} components (rank-deficient data), expected {max_m}",
-                        kind.name(),
+                        "the {label} PCA of {} instances has only {} components (rank-deficient data), expected {max_m}",
                         train.len(),
                         pca.n_components()
                     ),
@@ -300,8 +373,7 @@ pub fn generalization(
             }
             counted += errs.len();
             progress(&format!(
-                "eval generalization: {} fold {}/{} done ({:.1} s)",
-                kind.name(),
+                "eval generalization: {label} fold {}/{} done ({:.1} s)",
                 f + 1,
                 folds.len(),
                 t.elapsed().as_secs_f64()
@@ -310,6 +382,7 @@ pub fn generalization(
         let mean: Vec<f64> = sums.iter().map(|s| s / counted.max(1) as f64).collect();
         curves.push(Curve {
             encoding: kind,
+            scape_features,
             mean_only_mm: mean[0],
             errors_mm: mean[1..].to_vec(),
             dim: ctx.dim(kind),
@@ -331,21 +404,26 @@ pub fn generalization(
         let Some(reference_mm) = report.error_at(reference, reference_components) else {
             continue;
         };
-        for kind in [EncodingKind::Vertex, EncodingKind::Scape] {
-            if let Some(c) = report.curve(kind) {
-                let components = c
-                    .errors_mm
-                    .iter()
-                    .position(|&e| e <= reference_mm)
-                    .map(|i| i + 1);
-                report.reach.push(Reach {
-                    encoding: kind,
-                    reference,
-                    reference_mm,
-                    components,
-                });
-            }
+        let mut reaches = Vec::new();
+        for c in report
+            .curves
+            .iter()
+            .filter(|c| matches!(c.encoding, EncodingKind::Vertex | EncodingKind::Scape))
+        {
+            let components = c
+                .errors_mm
+                .iter()
+                .position(|&e| e <= reference_mm)
+                .map(|i| i + 1);
+            reaches.push(Reach {
+                encoding: c.encoding,
+                scape_features: c.scape_features,
+                reference,
+                reference_mm,
+                components,
+            });
         }
+        report.reach.extend(reaches);
     }
     report.seconds = t0.elapsed().as_secs_f64();
     Ok(report)

@@ -24,6 +24,22 @@
 //! **Feature layout.** `9 · T` numbers (T triangles), triangle-major, each
 //! `S_t` row-major: `features[9t + 3r + c] = S_t[r][c]` (row r, column c).
 //!
+//! **Feature variants** ([`ScapeFeatures`], chosen with
+//! [`ScapeEncoder::with_features`]; the layout and the decode are the same):
+//! - [`ScapeFeatures::PartRelative`] (default) is the `S_t = R_{p(t)}ᵀ Q_t`
+//!   above: the triangle's residual rotation relative to its part stays in
+//!   the features, so an encoded mesh decodes back exactly;
+//! - [`ScapeFeatures::PolarStretch`] is the paper's ref [15] (Anguelov et
+//!   al.'s per-triangle split): the polar decomposition `Q_t = R_t S_t`
+//!   ([`polar_decomposition`]: R_t a rotation, S_t symmetric) keeps the
+//!   stretch `S_t` only, a rotation-invariant feature; the decode's
+//!   `R_{p(t)} S_t` then puts the *part* rotation where the triangle's own
+//!   was, so the residual rotations `R_{p(t)}ᵀ R_t` (skin turning between
+//!   two bones, part rotations that do not match their triangles) are lost
+//!   and a round trip is not exact. SCAPE models that residual with
+//!   pose-dependent deformations regressed from the joint angles; this
+//!   variant does not.
+//!
 //! **Decoding.** Rebuild `Q_t = R_{p(t)} S_t`, the wanted edges
 //! `d_tk = Q_t e_tk` (k = 1, 2), and solve for the positions
 //!
@@ -105,6 +121,86 @@ fn input(field: impl Into<String>, problem: impl Into<String>) -> ScapeError {
         field: field.into(),
         problem: problem.into(),
     }
+}
+
+/// What a SCAPE feature keeps of each triangle's deformation gradient
+/// `Q_t` (module docs, "Feature variants").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ScapeFeatures {
+    /// `S_t = R_{p(t)}ᵀ Q_t`: the whole gradient with the part rotation
+    /// factored out, the triangle's residual rotation kept. A mesh decodes
+    /// back exactly with the part rotations it was encoded with.
+    #[default]
+    PartRelative,
+    /// The paper's ref [15]: the polar split `Q_t = R_t S_t` (R_t a
+    /// rotation, S_t symmetric) keeps only the stretch `S_t`; decoding uses
+    /// the part rotation in place of the triangle's own, `Q_t ≈ R_{p(t)}
+    /// S_t`. Rotation-invariant, but not exact: the residual rotation
+    /// `R_{p(t)}ᵀ R_t` (skin turning between two bones, a part rotation that
+    /// does not match its triangles) is lost.
+    PolarStretch,
+}
+
+impl ScapeFeatures {
+    /// Both variants, [`ScapeFeatures::PartRelative`] first.
+    pub const ALL: [ScapeFeatures; 2] = [ScapeFeatures::PartRelative, ScapeFeatures::PolarStretch];
+
+    /// Short name: `part-relative` or `polar-stretch`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ScapeFeatures::PartRelative => "part-relative",
+            ScapeFeatures::PolarStretch => "polar-stretch",
+        }
+    }
+}
+
+/// The polar decomposition `q = r s` of a 3 × 3 matrix: `r` a rotation
+/// (orthonormal, det +1), `s = rᵀ q` symmetric. Through the SVD
+/// `q = U Σ Vᵀ`: `r = U Vᵀ`; when det q < 0 (an inverted triangle) the
+/// singular direction of the smallest singular value is flipped so that `r`
+/// stays a rotation and `s` gets one negative eigenvalue. `s` is positive
+/// semi-definite for det q ≥ 0. A rank-deficient `q` (a zero-area
+/// triangle) still gets a rotation (not unique). Non-finite input (or an
+/// SVD that does not converge) returns the identity and `q` itself.
+pub fn polar_decomposition(q: &DMat3) -> (DMat3, DMat3) {
+    if !q.is_finite() {
+        return (DMat3::IDENTITY, *q);
+    }
+    let m = nalgebra::Matrix3::from_column_slice(&q.to_cols_array());
+    // A bounded iteration count: `try_svd` returns `None` instead of
+    // looping (3 × 3 converges in a handful of sweeps).
+    let Some(svd) = m.try_svd(true, true, 4.0 * f64::EPSILON, 1000) else {
+        return (DMat3::IDENTITY, *q);
+    };
+    let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
+        return (DMat3::IDENTITY, *q);
+    };
+    let mut u = u;
+    if u.determinant() * v_t.determinant() < 0.0 {
+        let smallest = svd.singular_values.imin();
+        let mut col = u.column_mut(smallest);
+        col.neg_mut();
+    }
+    let r_n = u * v_t;
+    let r = DMat3::from_cols_array(&[
+        r_n[(0, 0)],
+        r_n[(1, 0)],
+        r_n[(2, 0)],
+        r_n[(0, 1)],
+        r_n[(1, 1)],
+        r_n[(2, 1)],
+        r_n[(0, 2)],
+        r_n[(1, 2)],
+        r_n[(2, 2)],
+    ]);
+    if !r.is_finite() {
+        return (DMat3::IDENTITY, *q);
+    }
+    let s = r.transpose() * *q;
+    // Symmetric up to rounding: make it exactly so.
+    let s = (s + s.transpose()) * 0.5;
+    (r, s)
 }
 
 /// The part of every triangle: the bone with the largest summed skin weight
@@ -221,6 +317,8 @@ pub struct ScapeEncoder {
     symbolic: SymbolicCholesky<u32>,
     factor: Vec<f64>,
     nonzeros: usize,
+    /// What the features keep of each gradient.
+    features: ScapeFeatures,
 }
 
 impl std::fmt::Debug for ScapeEncoder {
@@ -231,6 +329,7 @@ impl std::fmt::Debug for ScapeEncoder {
             .field("parts", &self.part_count)
             .field("components", &self.anchors.len())
             .field("nonzeros", &self.nonzeros)
+            .field("features", &self.features)
             .finish()
     }
 }
@@ -330,7 +429,21 @@ impl ScapeEncoder {
             symbolic,
             factor,
             nonzeros: values.len(),
+            features: ScapeFeatures::default(),
         })
+    }
+
+    /// The same encoder with the feature variant `features` (module docs,
+    /// "Feature variants"); [`ScapeEncoder::new`] gives
+    /// [`ScapeFeatures::PartRelative`].
+    pub fn with_features(mut self, features: ScapeFeatures) -> Self {
+        self.features = features;
+        self
+    }
+
+    /// The feature variant.
+    pub fn features(&self) -> ScapeFeatures {
+        self.features
     }
 
     /// Vertices of the template.
@@ -402,7 +515,9 @@ impl ScapeEncoder {
     /// Encodes an instance: `mesh_positions` (world, m; template topology),
     /// `part_rotations[j]` = the rotation of bone j of the instance relative
     /// to the template rest (world frame). Returns the `9 T` features
-    /// (module docs for the layout).
+    /// (module docs for the layout and the variants; the
+    /// [`ScapeFeatures::PolarStretch`] features do not depend on the
+    /// rotations, which are checked all the same).
     pub fn encode(
         &self,
         mesh_positions: &[Vec3],
@@ -425,6 +540,7 @@ impl ScapeEncoder {
             ));
         }
         let rotations = self.rotation_matrices(part_rotations)?;
+        let variant = self.features;
         let mut features = vec![0.0; self.feature_len()];
         features
             .par_chunks_mut(FEATURES_PER_TRIANGLE)
@@ -433,8 +549,13 @@ impl ScapeEncoder {
             .for_each(|(t, out)| {
                 let [a, b, c] = self.triangles[t].map(|i| mesh_positions[i as usize].as_dvec3());
                 let q = edge_frame(a, b, c) * self.rest_frame_inv[t];
-                let r = rotations[usize::from(self.triangle_part[t])];
-                write_row_major(&(r.transpose() * q), out);
+                let s = match variant {
+                    ScapeFeatures::PartRelative => {
+                        rotations[usize::from(self.triangle_part[t])].transpose() * q
+                    }
+                    ScapeFeatures::PolarStretch => polar_decomposition(&q).1,
+                };
+                write_row_major(&s, out);
             });
         Ok(features)
     }
@@ -618,6 +739,124 @@ mod tests {
         write_row_major(&m, &mut v);
         assert_eq!(v, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]);
         assert_eq!(read_row_major(&v), m);
+    }
+
+    /// A seeded matrix with entries uniform in [−1, 1).
+    fn random_matrix(rng: &mut rand_chacha::ChaCha8Rng) -> DMat3 {
+        use rand::RngExt;
+        let mut v = [0.0; 9];
+        v.iter_mut().for_each(|x| *x = rng.random_range(-1.0..1.0));
+        DMat3::from_cols_array(&v)
+    }
+
+    fn max_abs(m: DMat3) -> f64 {
+        m.to_cols_array().iter().fold(0.0f64, |a, x| a.max(x.abs()))
+    }
+
+    /// The orthogonal polar factor by Newton's iteration
+    /// `X ← (X + X⁻ᵀ) / 2` (an oracle independent of the SVD; converges for
+    /// every non-singular matrix, to a rotation when det > 0).
+    fn newton_polar(q: DMat3) -> DMat3 {
+        let mut x = q;
+        for _ in 0..200 {
+            x = (x + x.inverse().transpose()) * 0.5;
+        }
+        x
+    }
+
+    #[test]
+    fn polar_decomposition_reassembles_and_matches_newton() {
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
+        let (mut positive, mut negative) = (0, 0);
+        for _ in 0..300 {
+            let q = random_matrix(&mut rng);
+            let det = q.determinant();
+            if det.abs() < 1e-3 {
+                continue;
+            }
+            let (r, s) = polar_decomposition(&q);
+            assert!(max_abs(r * s - q) < 1e-12, "{q:?}");
+            assert!(max_abs(r.transpose() * r - DMat3::IDENTITY) < 1e-12);
+            assert!((r.determinant() - 1.0).abs() < 1e-12);
+            assert_eq!(s, s.transpose());
+            if det > 0.0 {
+                positive += 1;
+                assert!(max_abs(r - newton_polar(q)) < 1e-9, "{q:?}");
+                // Positive definite: every principal minor > 0.
+                let m2 = s.x_axis.x * s.y_axis.y - s.y_axis.x * s.x_axis.y;
+                assert!(s.x_axis.x > 0.0 && m2 > 0.0 && s.determinant() > 0.0);
+            } else {
+                negative += 1;
+                // An inverted triangle: r stays a rotation, s carries the flip.
+                assert!(s.determinant() < 0.0);
+            }
+        }
+        assert!(positive > 100 && negative > 100, "{positive} / {negative}");
+    }
+
+    #[test]
+    fn polar_decomposition_recovers_a_known_rotation_and_stretch() {
+        let r0 = DMat3::from_quat(DQuat::from_axis_angle(
+            DVec3::new(1.0, 2.0, -0.5).normalize(),
+            1.1,
+        ));
+        let turn = DMat3::from_quat(DQuat::from_axis_angle(DVec3::Z, 0.4));
+        let s0 = turn * DMat3::from_diagonal(DVec3::new(1.3, 0.9, 1.05)) * turn.transpose();
+        let (r, s) = polar_decomposition(&(r0 * s0));
+        assert!(max_abs(r - r0) < 1e-12, "{r:?}");
+        assert!(max_abs(s - s0) < 1e-12, "{s:?}");
+        let (r, s) = polar_decomposition(&DMat3::from_cols_array(&[f64::NAN; 9]));
+        assert_eq!(r, DMat3::IDENTITY);
+        assert!(s.x_axis.x.is_nan());
+    }
+
+    /// Two triangles folded along an edge, and the two variants' features of
+    /// the same mesh turned as a whole by 0.7 rad (part rotations left at the
+    /// identity): the polar stretch does not see the rotation, the
+    /// part-relative features are that rotation; decoding the stretch with the
+    /// rotation as every part's rebuilds the turned mesh.
+    #[test]
+    fn polar_stretch_features_do_not_see_a_rotation() {
+        let template = TriMesh::new(
+            vec![
+                Vec3::new(0.0, 0.0, 0.0),
+                Vec3::new(1.0, 0.0, 0.0),
+                Vec3::new(0.0, 1.0, 0.0),
+                Vec3::new(0.5, 0.6, 0.8),
+            ],
+            vec![[0, 1, 2], [1, 3, 2]],
+        );
+        let rot = DQuat::from_axis_angle(DVec3::new(0.3, -1.0, 0.2).normalize(), 0.7);
+        let turned: Vec<Vec3> = template
+            .positions
+            .iter()
+            .map(|p| (rot * p.as_dvec3()).as_vec3())
+            .collect();
+        let identity = [DQuat::IDENTITY; 2];
+        let part = ScapeEncoder::new(&template, vec![0, 1]).unwrap();
+        let polar = ScapeEncoder::new(&template, vec![0, 1])
+            .unwrap()
+            .with_features(ScapeFeatures::PolarStretch);
+        assert_eq!(part.features(), ScapeFeatures::PartRelative);
+        let f_part = part.encode(&turned, &identity).unwrap();
+        let f_polar = polar.encode(&turned, &identity).unwrap();
+        let r = DMat3::from_quat(rot);
+        for t in 0..2 {
+            let s_polar = read_row_major(&f_polar[9 * t..9 * t + 9]);
+            let s_part = read_row_major(&f_part[9 * t..9 * t + 9]);
+            assert!(max_abs(s_polar - DMat3::IDENTITY) < 1e-6, "{s_polar:?}");
+            assert!(max_abs(s_part - r) < 1e-6, "{s_part:?}");
+        }
+        let back = polar
+            .decode(&f_polar, &[rot; 2], centroid(&turned))
+            .unwrap();
+        let worst = back
+            .iter()
+            .zip(&turned)
+            .map(|(a, b)| (*a - *b).length())
+            .fold(0.0f32, f32::max);
+        assert!(worst < 1e-5, "{worst} m");
     }
 
     #[test]
