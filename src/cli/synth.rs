@@ -93,12 +93,16 @@ pub fn population(count: usize, seed: u64, out: &Path, json: bool) -> Result<Exi
 }
 
 /// Records a synthetic session of person `person` of population `seed`, or
-/// of the mesh `body` (booth world, metres), seen by `rig`.
+/// of the mesh `body` (booth world, metres), seen by `rig`. `pose_seed`
+/// draws the person's relaxed pose from that seed instead of the
+/// population's pose of the person (the same body in another pose).
+#[allow(clippy::too_many_arguments)]
 pub fn session(
     rig: &Path,
     body: Option<&Path>,
     seed: u64,
     person: usize,
+    pose_seed: Option<u64>,
     shots: usize,
     exact: bool,
     out: &Path,
@@ -107,7 +111,9 @@ pub fn session(
     let (mesh, truth): (TriMesh, Option<serde_json::Value>) = match body {
         Some(path) => (read_ply(path)?.into_mesh(), None),
         None => {
-            let p = generator(seed)?.person(person, None)?;
+            let people = generator(seed)?;
+            let pose = pose_seed.map(|s| people.pose_from_seed(s));
+            let p = people.person(person, pose)?;
             let record = serde_json::to_value(p.truth_record()).map_err(runtime)?;
             (p.mesh, Some(record))
         }

@@ -7,8 +7,12 @@
 //!   body, after ANSUR II's "Waist Circumference (Omphalion)" and "Buttock
 //!   Circumference".
 //!
+//! - [`accuracy`]: measurements compared with a reference's (the ground
+//!   truth, another pose) against ISO 20685-1's maximum allowable errors.
+//!
 //! Units: metres; positions in the mesh's own frame (+Y up for girths).
 
+pub mod accuracy;
 pub mod body;
 pub mod girth;
 pub mod landmarks;

@@ -106,22 +106,32 @@ impl PeopleGenerator {
     }
 
     /// Person `index` of the population, in pose `pose` (`None`: the
-    /// relaxed pose drawn from the population seed and the index).
+    /// relaxed pose drawn from the population seed and the index,
+    /// [`PeopleGenerator::population_pose_seed`]).
     pub fn person(
         &self,
         index: usize,
         pose: Option<PoseParams>,
     ) -> Result<SyntheticPerson, PoseError> {
         let person = make_person(&self.shaper, &self.population, index, &self.details)?;
-        let pose = pose.unwrap_or_else(|| {
-            self.variation.sample(
-                self.population
-                    .seed
-                    .wrapping_mul(31)
-                    .wrapping_add(index as u64),
-            )
-        });
+        let pose = pose.unwrap_or_else(|| self.pose_from_seed(self.population_pose_seed(index)));
         self.pose_person(person, pose)
+    }
+
+    /// A relaxed pose drawn from `pose_seed` with [`PeopleGenerator::variation`]
+    /// (degrees): the same person in another pose is
+    /// `person(index, Some(pose_from_seed(s)))`.
+    pub fn pose_from_seed(&self, pose_seed: u64) -> PoseParams {
+        self.variation.sample(pose_seed)
+    }
+
+    /// The pose seed of person `index`'s default pose:
+    /// population seed × 31 + index (wrapping).
+    pub fn population_pose_seed(&self, index: usize) -> u64 {
+        self.population
+            .seed
+            .wrapping_mul(31)
+            .wrapping_add(index as u64)
     }
 
     /// Shapes, grounds and poses `person` (module docs).

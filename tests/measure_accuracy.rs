@@ -1,0 +1,285 @@
+//! Measurement accuracy after ISO 20685-1 (issue 7; `measure::accuracy`,
+//! docs/measurements.md "Accuracy"): each committed person session replayed
+//! once on the embedded default model, its 15 measurements against the same
+//! measurements of the ground-truth body in the canonical pose (regenerated
+//! from `ground_truth/body.json` with the MakeHuman assets), and one person
+//! recorded in two relaxed poses at 320×240, the two fits' measurements
+//! against each other.
+//!
+//! Needs the MakeHuman assets: `fixtures/makehuman/fetch` (or
+//! `$SCANBOOTH_MAKEHUMAN_DIR`); fails loudly when they are missing. Prints
+//! every measurement's truth / fitted / difference (`-- --nocapture`).
+
+use scanbooth::body::assets::Assets;
+use scanbooth::body::population::{PopulationOptions, make_person, population_detail_modifiers};
+use scanbooth::body::pose::PoseVariation;
+use scanbooth::body::shape::Shaper;
+use scanbooth::geom::TriMesh;
+use scanbooth::io::ply::read_ply;
+use scanbooth::measure::Measurements;
+use scanbooth::measure::accuracy::{
+    Accuracy, against_truth, canonical_truth, compare, truth_shape,
+};
+use scanbooth::model::Model;
+use scanbooth::replay::{ReplayOptions, replay_session};
+use scanbooth::synth::fixtures::{FIXTURE_POPULATION_SEED, PERSON_FIXTURES};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn shaper() -> &'static Shaper {
+    static S: OnceLock<Shaper> = OnceLock::new();
+    S.get_or_init(|| {
+        let assets = Assets::locate()
+            .expect("MakeHuman assets missing: run `fixtures/makehuman/fetch` first");
+        Shaper::new(&assets).unwrap()
+    })
+}
+
+fn session(name: &str) -> PathBuf {
+    root().join("fixtures/sessions").join(name)
+}
+
+/// One replay of `dir` (shot 0, every default, the embedded model); the
+/// measurements of the fitted body in the canonical pose.
+fn replay(dir: &Path) -> Measurements {
+    let tmp = tempfile::tempdir().unwrap();
+    let model = Model::embedded_default().unwrap();
+    replay_session(
+        dir,
+        model,
+        &tmp.path().join("out"),
+        &ReplayOptions::default(),
+    )
+    .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+    .measurements
+}
+
+fn truth_of(dir: &Path) -> TriMesh {
+    canonical_truth(shaper(), &dir.join("ground_truth/body.json")).unwrap()
+}
+
+/// The measurements of fixture `name`'s fit, replayed once per test run
+/// (the lowres-320 replay serves its guard and the pose comparison).
+fn fixture_measurements(name: &str) -> &'static Measurements {
+    static CACHE: [OnceLock<Measurements>; 3] = [OnceLock::new(), OnceLock::new(), OnceLock::new()];
+    let i = PERSON_FIXTURES
+        .iter()
+        .position(|f| f.0 == name)
+        .unwrap_or_else(|| panic!("{name} is not a person fixture"));
+    CACHE[i].get_or_init(|| replay(&session(name)))
+}
+
+/// Replays fixture `name` and compares its measurements with the truth's.
+fn fixture_accuracy(name: &str) -> Accuracy {
+    let dir = session(name);
+    let truth = truth_of(&dir);
+    let acc = against_truth(fixture_measurements(name), &truth).unwrap();
+    eprintln!(
+        "{name}: fitted vs ground truth (canonical pose)\n{}",
+        acc.table_mm("truth", "fitted")
+    );
+    acc
+}
+
+fn ids_outside(acc: &Accuracy) -> Vec<&'static str> {
+    acc.rows
+        .iter()
+        .filter(|r| !r.within)
+        .map(|r| r.id)
+        .collect()
+}
+
+#[test]
+fn canonical_truth_is_the_recorded_person() {
+    let s = shaper();
+    let options = PopulationOptions {
+        seed: FIXTURE_POPULATION_SEED,
+        ..Default::default()
+    };
+    let details = population_detail_modifiers(s.detail_names());
+    for (name, _, index) in PERSON_FIXTURES {
+        let dir = session(name);
+        let file = dir.join("ground_truth/body.json");
+        let text = std::fs::read_to_string(&file).unwrap();
+        let record: serde_json::Value = serde_json::from_str(&text).unwrap();
+        // The record's shape is exactly the population's person (f32 values
+        // survive the JSON round trip).
+        let person = make_person(s, &options, index, &details).unwrap();
+        assert_eq!(truth_shape(&text, &file).unwrap(), person.shape, "{name}");
+        // The recorded pose is the population's pose of the person
+        // (`PeopleGenerator::population_pose_seed`: seed × 31 + index).
+        let pose_seed = FIXTURE_POPULATION_SEED
+            .wrapping_mul(31)
+            .wrapping_add(index as u64);
+        assert_eq!(
+            record["pose"],
+            serde_json::to_value(PoseVariation::default().sample(pose_seed)).unwrap(),
+            "{name}"
+        );
+        let truth = truth_of(&dir);
+        let posed = read_ply(&dir.join("ground_truth/body.ply")).unwrap();
+        assert_eq!(truth.positions.len(), posed.cloud.positions.len(), "{name}");
+        let (lo, hi) = truth
+            .positions
+            .iter()
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), p| {
+                (lo.min(p.y), hi.max(p.y))
+            });
+        assert_eq!(lo, 0.0, "{name}: grounded");
+        let stature = record["person"]["stature"].as_f64().unwrap();
+        assert!(
+            (f64::from(hi) - stature).abs() < 5e-5,
+            "{name}: canonical stature {hi} m vs recorded {stature} m"
+        );
+    }
+}
+
+// The issue's bar is ≥ 80 % of the measurements within their ISO 20685-1
+// allowable error at 640×480 (12 of 15). Not reached: these are guards at
+// the figures reached on 2026-12-14 (commit 2234af6's fit and default
+// model), so they cannot regress; docs/measurements.md "Accuracy" has the
+// tables. Each guard also bounds the worst difference (reached + ~15 %).
+
+/// Asserts at least `min_within` of the 15 measurements within their
+/// allowable error and every |difference| below `max_abs_mm`.
+fn guard(acc: &Accuracy, min_within: usize, max_abs_mm: f64) {
+    assert_eq!(acc.rows.len(), 15);
+    let worst = acc
+        .rows
+        .iter()
+        .map(|r| (r.diff_m * 1e3).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        acc.within_count() >= min_within && worst < max_abs_mm,
+        "guard: {} of 15 within (guard {min_within}, bar 12), worst |diff| {worst:.1} mm (guard {max_abs_mm}); outside: {:?}",
+        acc.within_count(),
+        ids_outside(acc)
+    );
+}
+
+#[test]
+fn demo_640x480_guard_11_of_15_within_bar_12() {
+    // Reached: 11 of 15 (73 %); worst the waist, −43.4 mm.
+    guard(&fixture_accuracy("demo"), 11, 50.0);
+}
+
+#[test]
+fn lowres_320_guard_9_of_15_within() {
+    // Reached: 9 of 15 (60 %); worst the under-bust girth, −15.9 mm.
+    guard(&fixture_accuracy("lowres-320"), 9, 18.0);
+}
+
+#[test]
+fn lowres_160_guard_5_of_15_within() {
+    // Reached: 5 of 15 (33 %); worst the waist, −26.1 mm.
+    guard(&fixture_accuracy("lowres-160"), 5, 30.0);
+}
+
+/// The two pose seeds of the two-pose test.
+const POSE_SEEDS: [u64; 2] = [1, 2];
+
+/// Records person 0 of the fixture population (the lowres-320 man) at
+/// 320×240 in the pose drawn from `pose_seed`, with `scanbooth synth
+/// session --pose-seed`.
+fn record_in_pose(out: &Path, pose_seed: u64) {
+    let o = Command::new(env!("CARGO_BIN_EXE_scanbooth"))
+        .args(["synth", "session", "--rig"])
+        .arg(root().join("calib/booth6-320x240.json"))
+        .args([
+            "--seed",
+            &FIXTURE_POPULATION_SEED.to_string(),
+            "--person",
+            "0",
+        ])
+        .args(["--pose-seed", &pose_seed.to_string(), "--out"])
+        .arg(out)
+        .output()
+        .unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+#[test]
+fn same_person_in_two_poses_gives_the_same_measurements() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dirs: Vec<PathBuf> = POSE_SEEDS
+        .iter()
+        .map(|&s| {
+            let d = tmp.path().join(format!("pose-{s}"));
+            record_in_pose(&d, s);
+            d
+        })
+        .collect();
+    // The option did what it says: the recorded poses are the seeds' draws
+    // and differ, the bodies are the same person.
+    let records: Vec<serde_json::Value> = dirs
+        .iter()
+        .map(|d| {
+            serde_json::from_slice(&std::fs::read(d.join("ground_truth/body.json")).unwrap())
+                .unwrap()
+        })
+        .collect();
+    for (r, &s) in records.iter().zip(&POSE_SEEDS) {
+        assert_eq!(
+            r["pose"],
+            serde_json::to_value(PoseVariation::default().sample(s)).unwrap()
+        );
+        eprintln!("pose seed {s}: {}", r["pose"]);
+    }
+    assert_ne!(records[0]["pose"], records[1]["pose"]);
+    assert_eq!(records[0]["person"], records[1]["person"]);
+
+    let fitted: Vec<Measurements> = dirs.iter().map(|d| replay(d)).collect();
+    let truth = truth_of(&dirs[0]);
+    for (m, s) in fitted.iter().zip(POSE_SEEDS) {
+        let acc = against_truth(m, &truth).unwrap();
+        eprintln!(
+            "pose seed {s} (320×240): fitted vs ground truth\n{}",
+            acc.table_mm("truth", "fitted")
+        );
+    }
+    let between = compare(&fitted[0], &fitted[1]).unwrap();
+    eprintln!(
+        "pose seed {} vs pose seed {} (320×240), both fitted\n{}",
+        POSE_SEEDS[0],
+        POSE_SEEDS[1],
+        between.table_mm("pose A", "pose B")
+    );
+    // The issue's bar: the two poses agree within the tolerances, every
+    // measurement (reached: 15 of 15, the largest difference the chest's
+    // 3.8 mm of 9).
+    assert_eq!(
+        between.within_count(),
+        15,
+        "outside: {:?}",
+        ids_outside(&between)
+    );
+
+    // The same person's third pose: the lowres-320 fixture (its population
+    // pose, the same sensor seed). Guards at the figures reached: 12 of 15
+    // against pose seed 1 (stature 6.1 mm, crotch height 4.3 mm and upper
+    // arm 4.3 mm apart), 14 of 15 against pose seed 2 (stature 7.3 mm).
+    let fixture = fixture_measurements("lowres-320");
+    for (m, (s, min)) in fitted.iter().zip(POSE_SEEDS.iter().zip([12, 14])) {
+        let acc = compare(fixture, m).unwrap();
+        eprintln!(
+            "lowres-320 fixture pose vs pose seed {s} (320×240), both fitted\n{}",
+            acc.table_mm("fixture pose", "pose seed")
+        );
+        assert!(
+            acc.within_count() >= min,
+            "guard: {} of 15 within (guard {min}), outside: {:?}",
+            acc.within_count(),
+            ids_outside(&acc)
+        );
+    }
+}
