@@ -17,7 +17,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use scanbooth::body::assets::Assets;
-use scanbooth::body::population::PopulationOptions;
+use scanbooth::body::population::{PopulationOptions, generate_population};
 use scanbooth::body::pose::{PoseVariation, Poser};
 use scanbooth::body::regressor::{FitOptions as RegressorOptions, JointRegressor};
 use scanbooth::body::skeleton::Skeleton;
@@ -47,6 +47,17 @@ struct World {
     encoding: LocalEncoding,
     pca: Pca,
     triangles: Vec<[u32; 3]>,
+    /// The training bodies' mean pose (what a built model carries).
+    mean_pose: Vec<DQuat>,
+}
+
+/// The options the replay uses: the defaults, started from (and the frozen
+/// bones held at) the training data's mean pose.
+fn replay_options() -> FitOptions {
+    FitOptions {
+        start_rotations: Some(world().mean_pose.clone()),
+        ..FitOptions::default()
+    }
 }
 
 impl World {
@@ -86,22 +97,45 @@ fn world() -> &'static World {
         )
         .unwrap();
         eprintln!("joint regressor in {:.1} s", t0.elapsed().as_secs_f64());
+        // Roll offsets and canonical rest rotations calibrated on 8 rest
+        // bodies of population seed 5, as `ModelEncoder::from_assets`.
+        let calib_people = generate_population(
+            training.shaper(),
+            &PopulationOptions {
+                seed: 5,
+                ..Default::default()
+            },
+            8,
+        )
+        .unwrap();
+        let calib: Vec<(Vec<Vec3>, Skeleton)> = calib_people
+            .iter()
+            .map(|p| {
+                let full = training.shaper().shape(&p.shape).unwrap();
+                let sk = poser.skeleton(template, &full).unwrap();
+                (template.body_mesh(&full).unwrap().positions, sk)
+            })
+            .collect();
+        let calib_refs: Vec<(&[Vec3], &Skeleton)> =
+            calib.iter().map(|(b, s)| (b.as_slice(), s)).collect();
         let embedding = SkeletonEmbedding::new(
             poser.rig(),
             regressor,
             poser.weights(),
             &template_skeleton,
             &template_body,
-            &[],
+            &calib_refs,
         )
         .unwrap();
         let encoding = LocalEncoding::new(embedding, poser.weights().clone(), None).unwrap();
         let t1 = Instant::now();
-        let rows: Vec<Vec<f64>> = (0..TRAINING)
-            .map(|i| {
-                let p = training.person(i, None).unwrap();
-                encoding.encode(&p.mesh.positions).unwrap().features
-            })
+        let bodies: Vec<Vec<Vec3>> = (0..TRAINING)
+            .map(|i| training.person(i, None).unwrap().mesh.positions)
+            .collect();
+        let mean_pose = encoding.embedding().mean_pose(&bodies).unwrap();
+        let rows: Vec<Vec<f64>> = bodies
+            .iter()
+            .map(|b| encoding.encode(b).unwrap().features)
             .collect();
         let pca = Pca::fit(&mut InMemorySource::from_rows_f64(&rows).unwrap(), 40).unwrap();
         eprintln!(
@@ -122,6 +156,7 @@ fn world() -> &'static World {
             truth,
             encoding,
             pca,
+            mean_pose,
         }
     })
 }
@@ -354,9 +389,10 @@ fn every_jacobian_block_matches_central_differences() {
 
 /// Guards, not bars (measured values with margin; `docs/fit.md`): mean and
 /// 95th percentile per-vertex error (mm) of the fitted scan-pose mesh
-/// against the ground truth, for the dense noisy cloud of a held-out body.
-const GUARD_DENSE_MEAN_MM: f64 = 6.5;
-const GUARD_DENSE_P95_MM: f64 = 22.0;
+/// against the ground truth, for the dense noisy cloud of a held-out body
+/// (measured 2.49 / 7.63 mm, session 6).
+const GUARD_DENSE_MEAN_MM: f64 = 3.5;
+const GUARD_DENSE_P95_MM: f64 = 10.0;
 
 /// A held-out person (fixture population, not the training seed) posed in
 /// its relaxed pose by the 163-bone rig with DQS, sampled densely with
@@ -372,7 +408,7 @@ fn dense_case(index: usize) -> (Vec<Vec3>, PointCloud) {
 fn fits_a_dense_noisy_cloud_of_a_held_out_body() {
     let w = world();
     let (truth, cloud) = dense_case(1);
-    let r = fit_body(&w.model(), &cloud, &FitOptions::distal_free()).unwrap();
+    let r = fit_body(&w.model(), &cloud, &replay_options()).unwrap();
     report("dense held-out body 1", &r);
     let (mean, p95) = mean_p95(&per_vertex_mm(&r.scan_mesh.positions, &truth));
     eprintln!("  per-vertex error vs truth: mean {mean:.2} mm, p95 {p95:.2} mm");
@@ -396,7 +432,7 @@ fn a_cloud_turned_back_to_front_still_fits_front_to_front() {
         *n = turn(*n);
     }
     let truth: Vec<Vec3> = truth.into_iter().map(turn).collect();
-    let r = fit_body(&w.model(), &cloud, &FitOptions::distal_free()).unwrap();
+    let r = fit_body(&w.model(), &cloud, &replay_options()).unwrap();
     report("dense body 1 turned 180°", &r);
     let (mean, p95) = mean_p95(&per_vertex_mm(&r.scan_mesh.positions, &truth));
     eprintln!("  per-vertex error vs truth: mean {mean:.2} mm, p95 {p95:.2} mm");
@@ -409,7 +445,7 @@ fn a_cloud_turned_back_to_front_still_fits_front_to_front() {
 
 /// Guard for the canonical meshes of one person fitted in two poses (mean
 /// per-vertex distance, mm).
-const GUARD_TWO_POSES_MM: f64 = 2.0;
+const GUARD_TWO_POSES_MM: f64 = 1.0;
 
 #[test]
 fn one_person_in_two_poses_gives_the_same_canonical_body() {
@@ -419,7 +455,7 @@ fn one_person_in_two_poses_gives_the_same_canonical_body() {
     for (k, pose) in poses.iter().enumerate() {
         let p = w.truth.person(2, Some(*pose)).unwrap();
         let cloud = sample_cloud(&p.mesh, 60_000, 0.001, 200 + k as u64);
-        let r = fit_body(&w.model(), &cloud, &FitOptions::distal_free()).unwrap();
+        let r = fit_body(&w.model(), &cloud, &replay_options()).unwrap();
         report(&format!("person 2, pose {k}"), &r);
         canon.push(r.canonical_mesh.positions);
     }
@@ -429,13 +465,10 @@ fn one_person_in_two_poses_gives_the_same_canonical_body() {
 }
 
 /// The bar for the 640×480 demo session: mean < 6 mm, p95 < 15 mm
-/// per vertex against `ground_truth/body.ply`. Guards: what this test model
-/// reaches (measured 7.52 / 14.43 mm, with margin; `docs/fit.md`): the p95
-/// bar is met, the mean bar not yet.
+/// per vertex against `ground_truth/body.ply` (this test model: 4.38 /
+/// 12.07 mm, session 6; `docs/fit.md`), asserted.
 const DEMO_BAR_MEAN_MM: f64 = 6.0;
 const DEMO_BAR_P95_MM: f64 = 15.0;
-const GUARD_DEMO_MEAN_MM: f64 = 9.0;
-const GUARD_DEMO_P95_MM: f64 = 17.0;
 
 #[test]
 fn fits_the_demo_session_merged_by_the_pipeline() {
@@ -465,7 +498,7 @@ fn fits_the_demo_session_merged_by_the_pipeline() {
     let truth = scanbooth::io::ply::read_ply(&dir.join("ground_truth/body.ply"))
         .unwrap()
         .into_mesh();
-    let r = fit_body(&w.model(), &merged.cloud, &FitOptions::distal_free()).unwrap();
+    let r = fit_body(&w.model(), &merged.cloud, &replay_options()).unwrap();
     report("demo session", &r);
     let (mean, p95) = mean_p95(&per_vertex_mm(&r.scan_mesh.positions, &truth.positions));
     eprintln!(
@@ -473,7 +506,7 @@ fn fits_the_demo_session_merged_by_the_pipeline() {
     );
     assert_eq!(r.facing_deg, 0.0);
     assert!(
-        mean < GUARD_DEMO_MEAN_MM && p95 < GUARD_DEMO_P95_MM,
+        mean < DEMO_BAR_MEAN_MM && p95 < DEMO_BAR_P95_MM,
         "mean {mean:.2} mm, p95 {p95:.2} mm"
     );
 }
@@ -548,6 +581,14 @@ fn bad_input_errors_name_the_problem() {
     bad.stages[1].max_dist = [0.05, -1.0];
     let e = fit_body(&model, &cloud, &bad).unwrap_err();
     assert!(e.to_string().contains("stages[1]"), "{e}");
+    let mut bad = FitOptions::distal_free();
+    bad.pose_kernel_alternatives = vec![1.5, f64::NAN];
+    let e = fit_body(&model, &cloud, &bad).unwrap_err();
+    assert!(e.to_string().contains("pose_kernel_alternatives"), "{e}");
+    let mut bad = FitOptions::distal_free();
+    bad.stages[1].kernel_scale = 0.0;
+    let e = fit_body(&model, &cloud, &bad).unwrap_err();
+    assert!(e.to_string().contains("stages[1].kernel_scale"), "{e}");
     // Not a person: a flat sheet of points far from any body.
     let mut rng = ChaCha8Rng::seed_from_u64(9);
     let sheet: Vec<Vec3> = (0..5000)

@@ -1,10 +1,10 @@
 //! `scanbooth replay` end to end on the committed demo session with the
 //! embedded default model, and `scanbooth fit` on the cloud it merged
-//! (issue 7). The accuracy figure asserted here is a guard at what the
-//! pipeline reaches now (11.47 mm mean per-vertex distance to the ground
-//! truth, p95 46.0 mm, with the default model built from generated meshes;
-//! 18.5 / 50.2 with session 4's LARAP-built one); the issue's bar is 6 mm /
-//! 15 mm (docs/fit.md says where the error sits).
+//! (issue 7), and the two low-resolution fixture sessions. The accuracy
+//! asserted is the issue's bar: 6 mm mean / 15 mm p95 per-vertex distance to
+//! the ground truth at 640×480 (measured 4.78 / 13.60 mm, session 6),
+//! below 10 mm mean at 320×240 (4.82) and below 15 mm at 160×120 (7.95);
+//! docs/fit.md says where the error sits.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -102,9 +102,10 @@ fn replay_of_the_demo_session_writes_every_output_and_fits_the_body() {
     let stature = rows.iter().find(|r| r["id"] == "stature").unwrap()["value_mm"]
         .as_f64()
         .unwrap();
-    // Ground truth 1659.1 mm (docs/measurements.md); the fit is 14 mm tall
-    // today (1673.4), a guard, not the bar (ISO 20685-1: 4 mm).
-    assert!((stature - 1659.1).abs() < 25.0, "stature {stature} mm");
+    // Ground truth 1659.1 mm (docs/measurements.md); the fit is 4 mm tall
+    // (session 6): a guard at 10 mm, ISO 20685-1 allows 4 mm
+    // (tests/measure_accuracy.rs compares every measurement).
+    assert!((stature - 1659.1).abs() < 10.0, "stature {stature} mm");
     let csv = std::fs::read_to_string(out.join("measurements.csv")).unwrap();
     assert_eq!(csv.lines().count(), 16, "{csv}");
 
@@ -117,8 +118,8 @@ fn replay_of_the_demo_session_writes_every_output_and_fits_the_body() {
         "demo replay: per-vertex distance to ground truth mean {mean:.2} mm, p95 {p95:.2} mm"
     );
     assert!(
-        mean < 13.0 && p95 < 50.0,
-        "guard (bar 6 / 15 mm): mean {mean:.2}, p95 {p95:.2}"
+        mean < 6.0 && p95 < 15.0,
+        "the issue's bar is 6 / 15 mm: mean {mean:.2}, p95 {p95:.2}"
     );
 
     // The same cloud through `scanbooth fit` gives the same body.
@@ -165,4 +166,31 @@ fn replay_with_a_missing_model_file_names_it() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("no-such.sbmodel"), "{err}");
     assert!(!tmp.path().join("x").exists(), "nothing written");
+}
+
+#[test]
+fn low_resolution_sessions_degrade_gracefully() {
+    // The issue's bars: below 10 mm mean at 320×240, below 15 mm at 160×120
+    // (measured 4.82 / 12.87 and 7.95 / 16.10 mm mean / p95, session 6).
+    let tmp = tempfile::tempdir().unwrap();
+    for (session, bar) in [("lowres-320", 10.0), ("lowres-160", 15.0)] {
+        let dir = root().join("fixtures/sessions").join(session);
+        let out = tmp.path().join(session);
+        let o = bin()
+            .arg("replay")
+            .arg(&dir)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let (mean, p95) = per_vertex_mm(&out.join("body.ply"), &dir.join("ground_truth/body.ply"));
+        eprintln!(
+            "{session}: per-vertex distance to ground truth mean {mean:.2} mm, p95 {p95:.2} mm"
+        );
+        assert!(
+            mean < bar,
+            "{session}: bar {bar} mm, mean {mean:.2} mm (p95 {p95:.2})"
+        );
+    }
 }

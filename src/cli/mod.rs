@@ -328,6 +328,11 @@ enum SynthCommand {
         /// Which person of the population (index).
         #[arg(long, default_value_t = 0)]
         person: usize,
+        /// Seed of the relaxed pose (default: the population's pose of the
+        /// person, drawn from --seed and --person): the same person in
+        /// another pose.
+        #[arg(long, conflicts_with_all = ["body", "empty"])]
+        pose_seed: Option<u64>,
         /// Number of shots (default 1; 10 with --empty, so that the frame
         /// rate is measurable).
         #[arg(long)]
@@ -584,6 +589,7 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
                 break_spec,
                 seed,
                 person,
+                pose_seed,
                 shots,
                 exact,
                 out,
@@ -603,6 +609,7 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
                         body.as_deref(),
                         seed,
                         person,
+                        pose_seed,
                         shots.unwrap_or(1),
                         exact,
                         &out,

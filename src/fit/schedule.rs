@@ -32,6 +32,7 @@ use crate::model::instance::InstancePose;
 use crate::register::Kernel;
 use glam::{DQuat, DVec3, Vec3};
 use serde::Serialize;
+use std::borrow::Cow;
 use std::time::Instant;
 
 /// What a stage frees.
@@ -59,6 +60,9 @@ pub struct StageOptions {
     pub max_dist: [f64; 2],
     /// Prior weights, from → to (geometric).
     pub prior: [PriorWeights; 2],
+    /// This stage's Tukey threshold factor (multiplies
+    /// [`FitOptions::kernel_factor`]).
+    pub kernel_scale: f64,
 }
 
 /// How to fit.
@@ -91,13 +95,16 @@ pub struct FitOptions {
     pub sigma: f64,
     /// Weight of scan → model pairs.
     pub scan_to_model_weight: f64,
-    /// Bones not fitted (they follow their parents at their canonical local
-    /// rotation): by default the hip links, toes, finger bases, fingers and
-    /// thumbs. With a model whose training frames of those bones sit 8-47°
-    /// from the canonical structure (the test model of `tests/fit.rs`),
-    /// holding them at rest puts the hands 2-3 cm off: fit them
-    /// ([`FitOptions::distal_free`]).
+    /// Bones not fitted: they follow their parents at their start rotation
+    /// ([`FitOptions::start_rotations`], the model's mean pose in the
+    /// replay; the canonical rotation without one): by default the hip
+    /// links, toes, finger bases, fingers and thumbs.
+    /// [`FitOptions::distal_free`] fits all but the fingers.
     pub frozen_bones: Vec<String>,
+    /// Local rotations (relative to the canonical structure, one per bone)
+    /// the fit starts from; frozen bones keep theirs. `None`: the canonical
+    /// pose. The root's entry is ignored (the facing sets it).
+    pub start_rotations: Option<Vec<DQuat>>,
     /// Joint limits of the pose prior.
     pub limits: JointLimits,
     /// Facings about +Y tried at the start (degrees; 0 = facing +Z).
@@ -108,6 +115,14 @@ pub struct FitOptions {
     pub facing_iterations: usize,
     /// The schedule.
     pub stages: Vec<StageOptions>,
+    /// Alternative Tukey scales of the second stage (the pose stage),
+    /// tried besides its own `kernel_scale`: after the first stage the rest
+    /// of the schedule runs once per scale from the same state, and the
+    /// result whose model → scan mean distance is lowest is kept (a wider
+    /// kernel escapes some local minima of the hands on complete clouds; on
+    /// sparse noisy clouds it admits outliers: docs/fit.md). Empty: one
+    /// run.
+    pub pose_kernel_alternatives: Vec<f64>,
     /// Convergence: the largest step component (m, rad, std) below this.
     pub step_tolerance: f64,
     /// Truncation τ of the facing score (m).
@@ -184,6 +199,7 @@ impl Default for FitOptions {
             .iter()
             .map(|s| (*s).to_string())
             .collect(),
+            start_rotations: None,
             limits: JointLimits::default(),
             facings_deg: vec![0.0, 90.0, 180.0, 270.0],
             facing_iterations: 5,
@@ -194,6 +210,7 @@ impl Default for FitOptions {
                     anneal: 8,
                     max_dist: [0.20, 0.06],
                     prior: [pw(0.0, 0.0, 0.0); 2],
+                    kernel_scale: 1.0,
                 },
                 StageOptions {
                     kind: StageKind::Pose,
@@ -201,15 +218,18 @@ impl Default for FitOptions {
                     anneal: 10,
                     max_dist: [0.08, 0.03],
                     prior: [pw(0.0, 1e-1, 10.0), pw(0.0, 1e-2, 10.0)],
+                    kernel_scale: 1.0,
                 },
                 StageOptions {
                     kind: StageKind::PoseShape,
-                    iterations: 25,
+                    iterations: 50,
                     anneal: 15,
                     max_dist: [0.04, 0.015],
                     prior: [pw(1e-2, 1e-2, 10.0), pw(1e-3, 1e-3, 10.0)],
+                    kernel_scale: 1.0,
                 },
             ],
+            pose_kernel_alternatives: vec![1.5],
             step_tolerance: 1e-4,
             facing_tau: 0.05,
             inlier_threshold: 0.01,
@@ -270,8 +290,11 @@ pub struct FitResult {
     pub canonical_mesh: TriMesh,
     /// Residual statistics of the scan-pose mesh against the scan.
     pub residuals: ResidualStats,
-    /// Per stage of the kept facing.
+    /// Per stage of the kept facing (and kept pose-stage kernel).
     pub stages: Vec<StageReport>,
+    /// Pose-stage kernel scales tried `(scale, model → scan mean m)`, the
+    /// kept one lowest ([`FitOptions::pose_kernel_alternatives`]).
+    pub pose_kernel_scores: Vec<(f64, f64)>,
     /// Why the last stage stopped.
     pub termination: Termination,
     /// Initialisation and facing trials (ms).
@@ -340,6 +363,13 @@ fn check_options(o: &FitOptions) -> Result<(), FitError> {
             return bad(name.into(), "a positive finite number", v.to_string());
         }
     }
+    if let Some(k) = o.pose_kernel_alternatives.iter().find(|k| !pos(**k)) {
+        return bad(
+            "pose_kernel_alternatives".into(),
+            "positive finite scales",
+            k.to_string(),
+        );
+    }
     if o.facings_deg.is_empty() || o.facings_deg.iter().any(|f| !f.is_finite()) {
         return bad(
             "facings_deg".into(),
@@ -367,6 +397,13 @@ fn check_options(o: &FitOptions) -> Result<(), FitError> {
                 format!("stages[{i}]"),
                 "iterations ≥ 1 and positive distances",
                 format!("{} iterations, max_dist {:?}", s.iterations, s.max_dist),
+            );
+        }
+        if !pos(s.kernel_scale) {
+            return bad(
+                format!("stages[{i}].kernel_scale"),
+                "a positive finite number",
+                s.kernel_scale.to_string(),
             );
         }
         for p in &s.prior {
@@ -414,12 +451,12 @@ impl Problem<'_, '_> {
         }
     }
 
-    fn pair_options(&self, max_dist: f64) -> PairOptions {
+    fn pair_options(&self, max_dist: f64, kernel_scale: f64) -> PairOptions {
         PairOptions {
             max_dist,
             max_normal_angle_deg: self.options.max_normal_angle_deg,
             kernel: Kernel::Tukey {
-                k: self.options.kernel_factor * max_dist,
+                k: self.options.kernel_factor * kernel_scale * max_dist,
             },
             point_weight: self.options.point_weight,
             sigma: self.options.sigma,
@@ -477,7 +514,7 @@ impl Problem<'_, '_> {
                 &positions,
                 &normals,
                 &self.scan,
-                &self.pair_options(max_dist),
+                &self.pair_options(max_dist, stage.kernel_scale),
             );
             pairs_count = (pairs.model_to_scan, pairs.scan_to_model);
             if pairs.model_to_scan + pairs.scan_to_model < layout.len() {
@@ -591,6 +628,13 @@ impl Problem<'_, '_> {
     fn initial_state(&self, facing_deg: f64) -> Result<FitState, FitError> {
         let emb = self.ev.model().encoding.embedding();
         let mut pose = emb.canonical_pose();
+        if let Some(start) = &self.options.start_rotations {
+            for (dst, src) in pose.local_rotations.iter_mut().zip(start).skip(1) {
+                if src.is_finite() && src.length() > 0.5 {
+                    *dst = src.normalize();
+                }
+            }
+        }
         let q_root = emb.canonical_bone_to_parent[0];
         let turn = DQuat::from_rotation_y(facing_deg.to_radians());
         pose.local_rotations[0] = (q_root.inverse() * turn * q_root).normalize();
@@ -796,31 +840,72 @@ fn fit_impl(
     };
     let init_ms = t0.elapsed().as_secs_f64() * 1e3;
     let mut stages = Vec::with_capacity(options.stages.len());
-    for stage in &options.stages {
-        stages.push(problem.run_stage(&mut state, stage)?);
-    }
-    let t_stats = Instant::now();
-    let posed = ev.pose(&state)?;
-    let scan_positions = ev.vertices(&posed);
-    let canonical_state = FitState {
-        pose: emb.canonical_pose(),
-        beta: state.beta.clone(),
-    };
-    let canonical_positions = ev.vertices(&ev.pose(&canonical_state)?);
+    let (first_stage, rest) =
+        options
+            .stages
+            .split_first()
+            .ok_or_else(|| FitError::Implausible {
+                reason: "the schedule has no stage".into(),
+            })?;
+    stages.push(problem.run_stage(&mut state, first_stage)?);
     let rings = one_rings(ev.vertex_count(), model.triangles);
     let stat_points: Vec<Vec3> = strided(problem.scan.positions.len(), 20_000)
         .into_iter()
         .map(|i| problem.scan.positions[i])
         .collect();
-    let residuals = residual_stats(
-        &stat_points,
-        &problem.scan.tree,
-        &scan_positions,
-        model.triangles,
-        &rings,
-        options.inlier_threshold,
-    );
-    let stats_ms = t_stats.elapsed().as_secs_f64() * 1e3;
+    let mut stats_ms = 0.0;
+    let mut scales = vec![rest.first().map_or(1.0, |s| s.kernel_scale)];
+    if !rest.is_empty() {
+        scales.extend(options.pose_kernel_alternatives.iter().copied());
+    }
+    let mut kept: Option<(FitState, Vec<StageReport>, Vec<DVec3>, ResidualStats)> = None;
+    let mut pose_kernel_scores = Vec::with_capacity(scales.len());
+    for &scale in &scales {
+        let mut candidate = state.clone();
+        let mut reports = Vec::with_capacity(rest.len());
+        for (k, stage) in rest.iter().enumerate() {
+            let stage = if k == 0 {
+                Cow::Owned(StageOptions {
+                    kernel_scale: scale,
+                    ..stage.clone()
+                })
+            } else {
+                Cow::Borrowed(stage)
+            };
+            reports.push(problem.run_stage(&mut candidate, &stage)?);
+        }
+        let t_stats = Instant::now();
+        let positions = ev.vertices(&ev.pose(&candidate)?);
+        let residuals = residual_stats(
+            &stat_points,
+            &problem.scan.tree,
+            &positions,
+            model.triangles,
+            &rings,
+            options.inlier_threshold,
+        );
+        stats_ms += t_stats.elapsed().as_secs_f64() * 1e3;
+        pose_kernel_scores.push((scale, residuals.model_to_scan_mean));
+        // The lowest score wins; a NaN score never replaces a kept run.
+        if kept
+            .as_ref()
+            .is_none_or(|k| residuals.model_to_scan_mean < k.3.model_to_scan_mean)
+        {
+            kept = Some((candidate, reports, positions, residuals));
+        }
+    }
+    let Some((kept_state, reports, scan_positions, residuals)) = kept else {
+        return Err(FitError::Implausible {
+            reason: "no schedule could be run".into(),
+        });
+    };
+    state = kept_state;
+    stages.extend(reports);
+    let canonical_state = FitState {
+        pose: emb.canonical_pose(),
+        beta: state.beta.clone(),
+    };
+    let canonical_positions = ev.vertices(&ev.pose(&canonical_state)?);
     if !(residuals.scan_to_model_mean <= options.plausible_mean
         && residuals.inlier_fraction >= options.plausible_inliers)
     {
@@ -853,6 +938,7 @@ fn fit_impl(
         canonical_mesh: to_mesh(&canonical_positions),
         residuals,
         stages,
+        pose_kernel_scores,
         termination,
         init_ms,
         stats_ms,

@@ -19,14 +19,17 @@
 //! rig's rest X projected perpendicular to the regressed Y; `Z = X × Y`.
 //!
 //! **Canonical structure.** Each bone has a fixed rest rotation in its
-//! parent's frame, the template's rig rest rotation (`rest_bone_to_parent`
-//! of the template skeleton; for the root, its rest rotation in the world);
+//! parent's frame (for the root, its rotation in the world): the mean over
+//! the calibration rest bodies (or the template) of the embedded frames'
+//! relative rotation `F_parentᵀ F_j` — the rig's rest pose as the embedding
+//! sees it (the rig's own rest rotations would differ by the embedding's
+//! frame offsets, large on short bones);
 //! each instance has its own *bone offsets*: the head of every bone in its
 //! parent's frame (`(0, L_parent, 0)` for a bone whose head is its parent's
 //! tail, the bone length). FK (`forward`): `P_root = (Q_root R_root,
 //! root_head)`, `P_j = P_parent · (Q_j R_j, o_j)`. The canonical pose is
 //! every `R_j` the identity with the root head at the template's: the
-//! template's rest directions with the instance's own bone lengths.
+//! rest pose of the calibration bodies with the instance's own bone lengths.
 
 use super::encoding::{EncodingError, check_finite_positions, check_len};
 use crate::body::regressor::JointRegressor;
@@ -52,7 +55,8 @@ pub struct SkeletonEmbedding {
     /// Roll offset `φ_j` (rad) about +Y from the reference direction to X.
     pub roll_offsets: Vec<f64>,
     /// Canonical rest rotation of each bone in its parent's frame (root: in
-    /// the world), the template's rig rest rotations.
+    /// the world): the embedded frames' mean relative rotation on the
+    /// calibration rest bodies (module docs).
     pub canonical_bone_to_parent: Vec<DQuat>,
     /// Root head of the canonical pose, world (m): the template's.
     pub canonical_root_head: DVec3,
@@ -189,6 +193,22 @@ impl SkeletonEmbedding {
         }
         for (phi, (s, c)) in emb.roll_offsets.iter_mut().zip(sums) {
             *phi = s.atan2(c);
+        }
+        // The canonical rest rotations: the embedded frames' own relative
+        // rotations on the same rest bodies (their mean), so that the
+        // canonical pose is the rest pose as the embedding sees it. The
+        // rig's rest rotations differ from them by the embedding's frame
+        // offsets, up to 135° on the short bones (toes, hands, finger
+        // bases: `docs/model.md`), which would turn those parts in every
+        // canonical mesh and in every pose that keeps them at the canonical
+        // rotation (the fit's frozen bones).
+        // The mean pose relative to the rig's rotations, composed onto them,
+        // is the chordal mean of the relative rotations themselves (left
+        // multiplication by a unit quaternion preserves it).
+        let rest_bodies: Vec<&[Vec3]> = bodies.iter().map(|(body, _)| *body).collect();
+        let mean = emb.mean_pose(&rest_bodies).map_err(|(_, e)| e)?;
+        for (canonical, m) in emb.canonical_bone_to_parent.iter_mut().zip(mean) {
+            *canonical = (*canonical * m).normalize();
         }
         Ok(emb)
     }
@@ -393,6 +413,48 @@ impl SkeletonEmbedding {
             local_rotations,
             root_head: f.first().map_or(DVec3::ZERO, |r| r.translation),
         }
+    }
+
+    /// The mean pose of `instances` (body vertices, world m, any pose):
+    /// per bone the chordal mean of its local rotation
+    /// ([`SkeletonEmbedding::pose_of`] of each embedded skeleton), i.e. the
+    /// normalised sum of the unit quaternions taken in one hemisphere.
+    /// Errors: the index of the first instance that cannot be embedded.
+    pub fn mean_pose<M: AsRef<[Vec3]> + Sync>(
+        &self,
+        instances: &[M],
+    ) -> Result<Vec<DQuat>, (usize, EncodingError)> {
+        use rayon::prelude::*;
+        let poses = instances
+            .par_iter()
+            .enumerate()
+            .map(|(index, mesh)| {
+                self.embed(mesh.as_ref())
+                    .map(|sk| self.pose_of(&sk).local_rotations)
+                    .map_err(|e| (index, e))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut sums = vec![DQuat::from_xyzw(0.0, 0.0, 0.0, 0.0); self.bone_count()];
+        for pose in &poses {
+            for (sum, q) in sums.iter_mut().zip(pose) {
+                // q and −q are one rotation: add in the running sum's hemisphere.
+                *sum = if sum.dot(*q) < 0.0 {
+                    *sum - *q
+                } else {
+                    *sum + *q
+                };
+            }
+        }
+        Ok(sums
+            .into_iter()
+            .map(|q| {
+                if q.length() > 1e-12 {
+                    q.normalize()
+                } else {
+                    DQuat::IDENTITY
+                }
+            })
+            .collect())
     }
 
     /// The canonical pose: identity local rotations, the template's root

@@ -353,6 +353,13 @@ pub struct ModelMetadata {
     pub component_storage: String,
     /// Attribution ([`ATTRIBUTION`]).
     pub attribution: String,
+    /// Skeletal encodings: every bone's mean local rotation (relative to
+    /// the canonical structure, quaternion `[x, y, z, w]`) over the
+    /// training instances in their own poses (chordal mean), the typical
+    /// pose of the data. The fit starts from it and holds its frozen bones
+    /// at it. Absent in files built before it existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mean_pose: Option<Vec<[f64; 4]>>,
 }
 
 /// The encoder inside a model.
@@ -487,7 +494,6 @@ impl Model {
             }
             None => None,
         };
-        let enc = Encoder::from_parts(encoder.kind, &encoder.template, rig, encoder.offsets)?;
         for (index, mesh) in instances.iter().enumerate() {
             if mesh.len() != n {
                 return Err(ModelError::Instance {
@@ -499,6 +505,21 @@ impl Model {
                 });
             }
         }
+        let mean_pose = match (&rig, kind) {
+            (Some(r), EncodingKind::Local | EncodingKind::Global) => Some(
+                r.embedding
+                    .mean_pose(instances)
+                    .map_err(|(index, e)| ModelError::Instance {
+                        index,
+                        reason: e.to_string(),
+                    })?
+                    .into_iter()
+                    .map(|q| [q.x, q.y, q.z, q.w])
+                    .collect(),
+            ),
+            _ => None,
+        };
+        let enc = Encoder::from_parts(encoder.kind, &encoder.template, rig, encoder.offsets)?;
         let dim = enc.dim();
         let k = instances.len();
         let done = std::sync::atomic::AtomicUsize::new(0);
@@ -570,6 +591,7 @@ impl Model {
             },
             component_storage: "f32".into(),
             attribution: ATTRIBUTION.into(),
+            mean_pose,
         };
         let raw = Model {
             encoder: enc,
@@ -594,6 +616,16 @@ impl Model {
         }
         progress("write", 1, 1);
         Ok(model)
+    }
+
+    /// The training data's mean pose ([`ModelMetadata::mean_pose`]): one
+    /// local rotation per bone, `None` for models without it.
+    pub fn mean_pose(&self) -> Option<Vec<DQuat>> {
+        self.metadata.mean_pose.as_ref().map(|p| {
+            p.iter()
+                .map(|q| DQuat::from_xyzw(q[0], q[1], q[2], q[3]).normalize())
+                .collect()
+        })
     }
 
     /// The same model with only its first `m` components (1 ≤ m ≤ the
@@ -788,6 +820,22 @@ impl Model {
                         embedding.body_vertex_count()
                     ),
                 ));
+            }
+            if let Some(pose) = &metadata.mean_pose {
+                let bad = pose.iter().position(|q| {
+                    !q.iter().all(|x| x.is_finite()) || q.iter().map(|x| x * x).sum::<f64>() < 0.25
+                });
+                if pose.len() != embedding.bone_count() || bad.is_some() {
+                    return Err(data_err(
+                        path,
+                        "metadata.model.mean_pose",
+                        format!(
+                            "{} entries (entry {bad:?} not a unit quaternion), expected one unit quaternion per bone ({})",
+                            pose.len(),
+                            embedding.bone_count()
+                        ),
+                    ));
+                }
             }
             let v = file.array_u32("skin_weight_vertex")?.data;
             let b = file.array_u32("skin_weight_bone")?.data;

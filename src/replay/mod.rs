@@ -19,6 +19,7 @@
 //! residuals and in the measurement files. Frames: the booth world (+Y up,
 //! floor y = 0), the customer facing +Z nominally.
 
+use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -395,7 +396,16 @@ fn run(
 ) -> Result<BodyReport, ReplayError> {
     let fm = fit_model(model)?;
     let t = Instant::now();
-    let fit = fit_body(&fm, cloud, &options.fit)?;
+    // Start from (and hold the frozen bones at) the training data's mean
+    // pose when the model carries one and the options name no other.
+    let fit_options = match (&options.fit.start_rotations, model.mean_pose()) {
+        (None, Some(mean)) => Cow::Owned(FitOptions {
+            start_rotations: Some(mean),
+            ..options.fit.clone()
+        }),
+        _ => Cow::Borrowed(&options.fit),
+    };
+    let fit = fit_body(&fm, cloud, &fit_options)?;
     let fit_ms = ms(t);
     let t = Instant::now();
     let measurements = measure_body(&fit.canonical_mesh)?;
