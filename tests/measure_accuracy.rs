@@ -141,7 +141,7 @@ fn canonical_truth_is_the_recorded_person() {
 
 // The bar is ≥ 80 % of the measurements within their ISO 20685-1
 // allowable error at 640×480 (12 of 15). Not reached: these are guards at
-// the figures reached on 2026-12-14 (commit 2234af6's fit and default
+// the figures reached on 2026-12-14 (commit fea5bb6's fit and default
 // model), so they cannot regress; docs/measurements.md "Accuracy" has the
 // tables. Each guard also bounds the worst difference (reached + ~15 %).
 
