@@ -140,10 +140,11 @@ fn canonical_truth_is_the_recorded_person() {
 }
 
 // The bar is ≥ 80 % of the measurements within their ISO 20685-1
-// allowable error at 640×480 (12 of 15). Not reached: these are guards at
-// the figures reached on 2026-12-14 (commit fea5bb6's fit and default
-// model), so they cannot regress; docs/measurements.md "Accuracy" has the
-// tables. Each guard also bounds the worst difference (reached + ~15 %).
+// allowable error at 640×480 (12 of 15): asserted on the demo session
+// (reached 13 of 15 since the evidence-scaled shape prior, session 7). The
+// low-resolution sessions have no bar of their own: guards at the figures
+// reached, so they cannot regress; docs/measurements.md "Accuracy" has the
+// tables. Each test also bounds the worst difference (reached + ~15 %).
 
 /// Asserts at least `min_within` of the 15 measurements within their
 /// allowable error and every |difference| below `max_abs_mm`.
@@ -156,16 +157,17 @@ fn guard(acc: &Accuracy, min_within: usize, max_abs_mm: f64) {
         .fold(0.0, f64::max);
     assert!(
         acc.within_count() >= min_within && worst < max_abs_mm,
-        "guard: {} of 15 within (guard {min_within}, bar 12), worst |diff| {worst:.1} mm (guard {max_abs_mm}); outside: {:?}",
+        "{} of 15 within (at least {min_within} asserted), worst |diff| {worst:.1} mm (guard {max_abs_mm}); outside: {:?}",
         acc.within_count(),
         ids_outside(acc)
     );
 }
 
 #[test]
-fn demo_640x480_guard_11_of_15_within_bar_12() {
-    // Reached: 11 of 15 (73 %); worst the waist, −43.4 mm.
-    guard(&fixture_accuracy("demo"), 11, 50.0);
+fn demo_640x480_meets_the_bar_12_of_15_within() {
+    // The bar: 12 of 15 (80 %). Reached: 13 of 15 (87 %); worst the
+    // waist, −43.6 mm (the canonical posture, docs/measurements.md).
+    guard(&fixture_accuracy("demo"), 12, 50.0);
 }
 
 #[test]

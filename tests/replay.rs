@@ -2,7 +2,7 @@
 //! embedded default model, and `scanbooth fit` on the cloud it merged
 //! (issue 7), and the two low-resolution fixture sessions. The accuracy
 //! asserted is the issue's bar: 6 mm mean / 15 mm p95 per-vertex distance to
-//! the ground truth at 640×480 (measured 4.78 / 13.60 mm, session 6),
+//! the ground truth at 640×480 (measured 3.65 / 9.07 mm, session 7),
 //! below 10 mm mean at 320×240 (4.82) and below 15 mm at 160×120 (7.95);
 //! docs/fit.md says where the error sits.
 

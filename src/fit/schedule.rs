@@ -123,6 +123,20 @@ pub struct FitOptions {
     /// sparse noisy clouds it admits outliers: docs/fit.md). Empty: one
     /// run.
     pub pose_kernel_alternatives: Vec<f64>,
+    /// Evidence-scaled shape prior: `Some(n_ref)` multiplies the shape
+    /// weights `λ_β` of every stage by `min(1, (n_ref / n)²)`, at least
+    /// [`SHAPE_PRIOR_MIN_SCALE`], `n` the number of points of the scan (all
+    /// of them, before [`FitOptions::scan_points`] subsamples). The data
+    /// term is a mean over a fixed number of sampled pairs, so on its own
+    /// the prior weighs the same against a dense six-view cloud as against
+    /// a sparse one; a MAP estimate with independent points would relax it
+    /// as `1 / n`. Measured (docs/fit.md, "Shape prior"): a dense 640×480
+    /// cloud fits markedly better with a tenth to a fifth of the weights,
+    /// while at 320×240 even half of them costs the fit's repeatability
+    /// between two poses (stature 5.6 mm apart), hence no relaxation below
+    /// `n_ref` points and the steeper square law above. `None`: the stage
+    /// weights as given.
+    pub shape_prior_points_ref: Option<f64>,
     /// Convergence: the largest step component (m, rad, std) below this.
     pub step_tolerance: f64,
     /// Truncation τ of the facing score (m).
@@ -135,6 +149,16 @@ pub struct FitOptions {
     /// ... or the inlier fraction is below this.
     pub plausible_inliers: f64,
 }
+
+/// The default [`FitOptions::shape_prior_points_ref`]: the six-view
+/// 640×480 demo session's merged cloud (≈ 154,000 points) gets 0.19 of the
+/// stage weights; clouds of ≤ 67,000 points (the 320×240 and 160×120
+/// fixtures: ≈ 57,000 and 11,600) keep them (docs/fit.md, "Shape prior").
+pub const DEFAULT_SHAPE_PRIOR_POINTS_REF: f64 = 67_000.0;
+
+/// The smallest evidence-scaled shape-prior factor
+/// ([`FitOptions::shape_prior_points_ref`]).
+pub const SHAPE_PRIOR_MIN_SCALE: f64 = 0.05;
 
 fn pw(shape: f64, pose: f64, limits: f64) -> PriorWeights {
     PriorWeights {
@@ -230,6 +254,7 @@ impl Default for FitOptions {
                 },
             ],
             pose_kernel_alternatives: vec![1.5],
+            shape_prior_points_ref: Some(DEFAULT_SHAPE_PRIOR_POINTS_REF),
             step_tolerance: 1e-4,
             facing_tau: 0.05,
             inlier_threshold: 0.01,
@@ -269,6 +294,9 @@ pub struct StageReport {
     pub energy: f64,
     /// Pairs of its last iteration (model → scan, scan → model).
     pub pairs: (usize, usize),
+    /// The factor its shape weights were multiplied by
+    /// ([`FitOptions::shape_prior_points_ref`]; 1 when not scaled).
+    pub shape_prior_scale: f64,
     /// Wall time (ms).
     pub time_ms: f64,
 }
@@ -370,6 +398,13 @@ fn check_options(o: &FitOptions) -> Result<(), FitError> {
             k.to_string(),
         );
     }
+    if let Some(r) = o.shape_prior_points_ref.filter(|r| !pos(*r)) {
+        return bad(
+            "shape_prior_points_ref".into(),
+            "a positive finite point count or none",
+            r.to_string(),
+        );
+    }
     if o.facings_deg.is_empty() || o.facings_deg.iter().any(|f| !f.is_finite()) {
         return bad(
             "facings_deg".into(),
@@ -420,6 +455,18 @@ fn check_options(o: &FitOptions) -> Result<(), FitError> {
         }
     }
     Ok(())
+}
+
+/// The evidence-scaled shape-prior factor `min(1, (n_ref / n)²)`, at least
+/// [`SHAPE_PRIOR_MIN_SCALE`], for a scan of `n` points
+/// ([`FitOptions::shape_prior_points_ref`]).
+pub fn shape_prior_scale(n: usize, n_ref: f64) -> f64 {
+    let f = (n_ref / n.max(1) as f64).powi(2);
+    if f.is_finite() {
+        f.clamp(SHAPE_PRIOR_MIN_SCALE, 1.0)
+    } else {
+        1.0
+    }
 }
 
 /// Every `ceil(n / k)`-th index of `0..n` (at most about `k`).
@@ -567,6 +614,7 @@ impl Problem<'_, '_> {
             termination,
             energy,
             pairs: pairs_count,
+            shape_prior_scale: 1.0,
             time_ms: t0.elapsed().as_secs_f64() * 1e3,
         })
     }
@@ -853,6 +901,9 @@ fn fit_impl(
         .into_iter()
         .map(|i| problem.scan.positions[i])
         .collect();
+    let shape_scale = options
+        .shape_prior_points_ref
+        .map_or(1.0, |n_ref| shape_prior_scale(scan.positions.len(), n_ref));
     let mut stats_ms = 0.0;
     let mut scales = vec![rest.first().map_or(1.0, |s| s.kernel_scale)];
     if !rest.is_empty() {
@@ -864,7 +915,7 @@ fn fit_impl(
         let mut candidate = state.clone();
         let mut reports = Vec::with_capacity(rest.len());
         for (k, stage) in rest.iter().enumerate() {
-            let stage = if k == 0 {
+            let mut stage = if k == 0 {
                 Cow::Owned(StageOptions {
                     kernel_scale: scale,
                     ..stage.clone()
@@ -872,7 +923,14 @@ fn fit_impl(
             } else {
                 Cow::Borrowed(stage)
             };
-            reports.push(problem.run_stage(&mut candidate, &stage)?);
+            if shape_scale != 1.0 {
+                for p in &mut stage.to_mut().prior {
+                    p.shape *= shape_scale;
+                }
+            }
+            let mut report = problem.run_stage(&mut candidate, &stage)?;
+            report.shape_prior_scale = shape_scale;
+            reports.push(report);
         }
         let t_stats = Instant::now();
         let positions = ev.vertices(&ev.pose(&candidate)?);
