@@ -86,7 +86,10 @@ fn main() -> anyhow::Result<()> {
         let pose = pose.ok_or_else(|| anyhow::anyhow!("the default model has no pose"))?;
         println!("{name}:");
         row("fit (canonical pose)", &fit, &truth)?;
-        let m = model.synthesize(&beta_of(&out.join("fit.json"))?, PoseTarget::Pose(&pose.pose))?;
+        let m = model.synthesize(
+            &beta_of(&out.join("fit.json"))?,
+            PoseTarget::Pose(&pose.pose),
+        )?;
         row("fit's β in the truth's rest posture", &m, &truth)?;
         let m = model.synthesize(&beta_truth, PoseTarget::Pose(&pose.pose))?;
         row("truth projected, its rest posture (floor)", &m, &truth)?;
