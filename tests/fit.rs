@@ -589,6 +589,10 @@ fn bad_input_errors_name_the_problem() {
     bad.stages[1].kernel_scale = 0.0;
     let e = fit_body(&model, &cloud, &bad).unwrap_err();
     assert!(e.to_string().contains("stages[1].kernel_scale"), "{e}");
+    let mut bad = FitOptions::distal_free();
+    bad.shape_prior_points_ref = Some(-5.0);
+    let e = fit_body(&model, &cloud, &bad).unwrap_err();
+    assert!(e.to_string().contains("shape_prior_points_ref"), "{e}");
     // Not a person: a flat sheet of points far from any body.
     let mut rng = ChaCha8Rng::seed_from_u64(9);
     let sheet: Vec<Vec3> = (0..5000)

@@ -1003,3 +1003,23 @@ fn fit_impl(
         total_ms: t0.elapsed().as_secs_f64() * 1e3,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shape_prior_relaxes_only_on_dense_clouds() {
+        let r = DEFAULT_SHAPE_PRIOR_POINTS_REF;
+        // The demo's six-view 640×480 cloud: (67,000 / 153,808)² = 0.18975…
+        let demo = shape_prior_scale(153_808, r);
+        assert!((demo - (67_000.0f64 / 153_808.0).powi(2)).abs() < 1e-12);
+        assert!((0.189..0.190).contains(&demo), "{demo}");
+        // The 320×240 and 160×120 fixtures keep the stage weights.
+        assert_eq!(shape_prior_scale(56_855, r), 1.0);
+        assert_eq!(shape_prior_scale(11_574, r), 1.0);
+        assert_eq!(shape_prior_scale(0, r), 1.0);
+        // Never below the floor, however dense.
+        assert_eq!(shape_prior_scale(100_000_000, r), SHAPE_PRIOR_MIN_SCALE);
+    }
+}
