@@ -26,7 +26,7 @@
 //! cargo run --release --example make_default_model -- [--count N] [--seed S]
 //!     [--components M] [--work DIR] [--out FILE]
 //!     [--landmarks] [--landmark-weight W] [--cell H] [--split-components]
-//!     [--from-truth] [--register-only] [--floor-of MODEL]
+//!     [--from-truth] [--register-only] [--floor-of MODEL] [--evaluate MODEL]
 //! ```
 //!
 //! The diagnostic options: `--landmarks` (measured, not adopted for the
@@ -35,7 +35,10 @@
 //! beside `registration_options()`), `--from-truth` (build from the
 //! generated meshes themselves, no scan or registration: the comparison
 //! model of docs/model.md), `--register-only` (stop after the registration
-//! figures), `--floor-of MODEL` (only the floor below, of a model file). The report also gives the model's floor on the
+//! figures), `--floor-of MODEL` (only the floor below, of a model file),
+//! `--evaluate MODEL` (only the replay figures of a model file on the three
+//! person fixtures: per-vertex error vs truth and ISO 20685-1 counts, see
+//! `evaluate`; written to `WORK/evaluate.json`). The report also gives the model's floor on the
 //! demo session's ground truth (`fixtures/sessions/demo/ground_truth`:
 //! encoded, projected on the kept and on the 20 fitted components, decoded
 //! in its own frames) and the registration error of the hand vertices.
@@ -47,8 +50,10 @@ use rayon::prelude::*;
 use scanbooth::body::assets::Assets;
 use scanbooth::body::population::PopulationOptions;
 use scanbooth::body::pose::Poser;
+use scanbooth::body::shape::Shaper;
 use scanbooth::body::template::Template;
 use scanbooth::io::ply::{PlyEncoding, read_ply, write_cloud_ply};
+use scanbooth::measure::accuracy::{against_truth, canonical_truth};
 use scanbooth::model::encoding::PoseTarget;
 use scanbooth::model::statistical::{
     BuildOptions, EncodingKind, Model, ModelEncoder, utc_date_today,
@@ -58,6 +63,8 @@ use scanbooth::register::larap::batch::{
 };
 use scanbooth::register::larap::eval::{sample_surface, vertex_errors};
 use scanbooth::register::larap::landmarks::{anatomical_landmarks, landmarks_json, pairs_on_scan};
+use scanbooth::replay::{ReplayOptions, replay_session};
+use scanbooth::synth::fixtures::PERSON_FIXTURES;
 use scanbooth::synth::people::PeopleGenerator;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -93,6 +100,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let model = Model::read(&file)?;
         let floor = demo_floor(&model, &[20, model.pca().n_components()])?;
         println!("{}", serde_json::to_string_pretty(&floor)?);
+        return Ok(());
+    }
+    if let Some(file) = arg::<PathBuf>(&args, "--evaluate")? {
+        let model = Model::read(&file)?;
+        std::fs::create_dir_all(&work)?;
+        let figures = evaluate(&model, &work)?;
+        let text = serde_json::to_string_pretty(&figures)?;
+        std::fs::write(work.join("evaluate.json"), &text)?;
+        println!("{text}");
         return Ok(());
     }
     let flag = |name: &str| args.iter().any(|a| a == name);
@@ -366,4 +382,55 @@ fn demo_floor(
         );
     }
     Ok(floor)
+}
+
+/// `--evaluate MODEL`: replays the three committed person fixtures
+/// (`fixtures/sessions/{demo,lowres-320,lowres-160}`, shot 0, every
+/// default) with `model`, as `scanbooth replay SESSION --model MODEL` does,
+/// and reports per fixture the per-vertex distance of the fitted body to
+/// `ground_truth/body.ply` (mean / p95, mm, the figure tests/replay.rs
+/// asserts) and its 15 measurements against the canonical ground truth's
+/// (ISO 20685-1 allowable errors, `measure::accuracy`, the figure
+/// tests/measure_accuracy.rs asserts). Replays are written under `work`.
+fn evaluate(
+    model: &Model,
+    work: &std::path::Path,
+) -> Result<serde_json::Value, Box<dyn std::error::Error>> {
+    let assets = Assets::locate()?;
+    let shaper = Shaper::new(&assets)?;
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/sessions");
+    let mut out = serde_json::Map::new();
+    for (name, _, _) in PERSON_FIXTURES {
+        let t = Instant::now();
+        let dir = root.join(name);
+        let replay_out = work.join(format!("replay-{name}"));
+        let report = replay_session(&dir, model, &replay_out, &ReplayOptions::default())?;
+        let fitted = read_ply(&replay_out.join("body.ply"))?.into_mesh();
+        let truth = read_ply(&dir.join("ground_truth/body.ply"))?.into_mesh();
+        let e = vertex_errors(&fitted.positions, &truth.positions);
+        let truth_canonical = canonical_truth(&shaper, &dir.join("ground_truth/body.json"))?;
+        let acc = against_truth(&report.measurements, &truth_canonical)?;
+        eprintln!(
+            "{name}: per-vertex {:.2} / {:.2} mm, {} of 15 within ({:.0} s)\n{}",
+            e.mean * 1e3,
+            e.p95 * 1e3,
+            acc.within_count(),
+            t.elapsed().as_secs_f64(),
+            acc.table_mm("truth", "fitted")
+        );
+        let diffs: serde_json::Map<String, serde_json::Value> = acc
+            .rows
+            .iter()
+            .map(|r| (r.id.to_string(), serde_json::json!(r.diff_m * 1e3)))
+            .collect();
+        out.insert(
+            name.to_string(),
+            serde_json::json!({
+                "per_vertex_mm": { "mean": e.mean * 1e3, "p95": e.p95 * 1e3 },
+                "iso_within": acc.within_count(),
+                "measurement_diff_mm": diffs,
+            }),
+        );
+    }
+    Ok(serde_json::Value::Object(out))
 }
