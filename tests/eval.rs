@@ -2,13 +2,16 @@
 //! synthetic population: 36 people of population seed 3 in the relaxed
 //! standing pose (`PoseVariation::default()`, posed by the 163-bone rig with
 //! DQS), 3 folds of 12, so every fold's PCA has 23 components and the
-//! comparison runs at M = 10.
+//! comparison runs at M = 10; and the first 12 of them scanned (50k noisy
+//! points) and registered by LARAP in the test (≈ 12 s), for two properties
+//! of registered data (docs/evaluation.md "On LARAP registrations").
 //!
 //! Needs `fixtures/makehuman/fetch` (or `$SCANBOOTH_MAKEHUMAN_DIR`); fails
 //! loudly when the cache is missing. Figures: `cargo test --test eval --
 //! --nocapture`.
 
 use glam::Vec3;
+use rayon::prelude::*;
 use scanbooth::body::assets::Assets;
 use scanbooth::eval::clustering::{ClusteringReport, clustering};
 use scanbooth::eval::context::{EncodingKind, EvalContext};
@@ -27,6 +30,8 @@ use scanbooth::eval::{EvalError, mean_distance_mm, quiet};
 use scanbooth::geom::TriMesh;
 use scanbooth::io::ply::{PlyEncoding, write_mesh_ply};
 use scanbooth::model::scape::ScapeFeatures;
+use scanbooth::register::larap::batch::{BodyRegistrar, StartMethod, registration_options};
+use scanbooth::register::larap::eval::sample_surface;
 use std::sync::OnceLock;
 use std::time::Instant;
 
@@ -455,4 +460,155 @@ fn a_folder_mesh_of_the_wrong_topology_is_named() {
     let empty = tempfile::tempdir().unwrap();
     let msg = load_dir(empty.path(), 3).unwrap_err().to_string();
     assert!(msg.contains("no instance mesh"), "{msg}");
+}
+
+/// Persons registered by LARAP in [`larap_registrations`].
+const REGISTERED: usize = 12;
+
+/// LARAP registrations of the first [`REGISTERED`] people of the world
+/// (seed 3): each scanned as 50,000 noisy surface samples (1.5 mm, seed =
+/// person index, as `examples/make_default_model.rs` does), registered with
+/// the articulated start and `registration_options()`; with each person's
+/// generated mesh (the truth). Body vertices, world m.
+fn larap_registrations() -> &'static Vec<(Vec<Vec3>, Vec<Vec3>)> {
+    static R: OnceLock<Vec<(Vec<Vec3>, Vec<Vec3>)>> = OnceLock::new();
+    R.get_or_init(|| {
+        let t0 = Instant::now();
+        let assets = Assets::locate().unwrap();
+        let registrar = BodyRegistrar::from_assets(&assets, registration_options()).unwrap();
+        let w = world();
+        let out: Vec<_> = (0..REGISTERED)
+            .into_par_iter()
+            .map(|i| {
+                let person = w.ctx.people.person(i, None).unwrap();
+                let scan = sample_surface(&person.mesh, 50_000, 0.0015, i as u64);
+                let mut solver = registrar.solver().unwrap();
+                let reg = registrar
+                    .register(
+                        &mut solver,
+                        &scan.cloud,
+                        StartMethod::Articulated,
+                        &[],
+                        &format!("person {i}"),
+                    )
+                    .unwrap();
+                (reg.larap.vertices, person.mesh.positions)
+            })
+            .collect();
+        eprintln!(
+            "{REGISTERED} LARAP registrations in {:.1} s",
+            t0.elapsed().as_secs_f64()
+        );
+        out
+    })
+}
+
+/// Why the global curve on LARAP registrations flattens at ≈ 7 mm
+/// (docs/evaluation.md "On LARAP registrations"): the global encoding's own
+/// round trip (encode, decode into the input's encoded frames, no PCA) is
+/// lossy on a registration, because the skeleton re-embedded in the
+/// un-posed registration does not match the one embedded in the posed
+/// registration (head and neck carry most of it), while on the generated
+/// meshes it is sub-millimetre and the local encoding round-trips exactly
+/// on both. Measured on persons 0-11 of seed 20,270,101: global 3.1-8.2 mm
+/// on the registrations, 0.24-0.84 mm on the generated meshes; here (seed 3,
+/// persons 0-11): 3.88-7.40 mm vs 0.34-0.65 mm, registrations 6.7-11.1 mm
+/// from the truth. Guards: registrations' global
+/// round trip > 2 mm and > 3 × the generated meshes', generated < 1 mm,
+/// local < 1e-3 mm on both, the registrations within 15 mm of the truth.
+#[test]
+fn on_larap_registrations_the_global_round_trip_is_lossy_and_the_local_exact() {
+    let ctx = &world().ctx;
+    let regs = larap_registrations();
+    let round_trip = |kind: EncodingKind, mesh: &[Vec3]| {
+        let own = ctx.encode(kind, mesh).unwrap();
+        let back = ctx.decode_own_pose(kind, &own.features, &own).unwrap();
+        mean_distance_mm(&back, mesh)
+    };
+    let (mut global_reg, mut global_truth) = (0.0, 0.0);
+    for (i, (reg, truth)) in regs.iter().enumerate() {
+        let vs_truth = mean_distance_mm(reg, truth);
+        let g_reg = round_trip(EncodingKind::Global, reg);
+        let g_truth = round_trip(EncodingKind::Global, truth);
+        let l_reg = round_trip(EncodingKind::Local, reg);
+        let l_truth = round_trip(EncodingKind::Local, truth);
+        eprintln!(
+            "person {i}: registration vs truth {vs_truth:.2} mm; global round trip {g_reg:.2} mm (generated {g_truth:.2}); local {l_reg:.1e} ({l_truth:.1e}) mm"
+        );
+        assert!(vs_truth < 15.0, "person {i}: registration {vs_truth} mm");
+        assert!(
+            l_reg < 1e-3 && l_truth < 1e-3,
+            "person {i}: local {l_reg} / {l_truth} mm"
+        );
+        assert!(
+            g_truth < 1.0,
+            "person {i}: global on the generated mesh {g_truth} mm"
+        );
+        global_reg += g_reg / REGISTERED as f64;
+        global_truth += g_truth / REGISTERED as f64;
+    }
+    assert!(
+        global_reg > 2.0 && global_reg > 3.0 * global_truth,
+        "guard: global round trip {global_reg:.2} mm on registrations vs {global_truth:.2} mm"
+    );
+}
+
+/// The generalization curves (vertex, global, local; 3 folds of 4, so M ≤ 7)
+/// on the [`REGISTERED`] LARAP registrations and on the same people's
+/// generated meshes. On the registrations the skeletal encodings still beat
+/// the vertex model (local < global < vertex at M = 7), but the global
+/// curve sits well above its generated-mesh counterpart (its round-trip
+/// floor, test above). Measured (seed 3, persons 0-11) at M = 7: vertex
+/// 37.41 / 37.51 mm, global 9.35 / 4.49, local 5.36 / 2.89 (registrations /
+/// generated). The 100-people figures are in docs/evaluation.md
+/// ("On LARAP registrations": M = 10 local 3.31, global 7.44, vertex
+/// 13.15 mm vs 1.51, 2.12, 13.92 on the generated meshes).
+#[test]
+fn on_larap_registrations_skeletal_encodings_still_generalize_best() {
+    let w = world();
+    let regs = larap_registrations();
+    let options = GeneralizationOptions {
+        folds: 3,
+        max_components: 7,
+        seed: 11,
+        encodings: vec![
+            EncodingKind::Vertex,
+            EncodingKind::Global,
+            EncodingKind::Local,
+        ],
+    };
+    let set = |source: &str, bodies: Vec<Vec<Vec3>>| Dataset {
+        source: source.into(),
+        names: (0..bodies.len())
+            .map(|i| format!("person_{i:04}"))
+            .collect(),
+        bodies,
+    };
+    let registered = set("LARAP", regs.iter().map(|r| r.0.clone()).collect());
+    let generated = set("generated", regs.iter().map(|r| r.1.clone()).collect());
+    let on_reg = generalization(&w.ctx, &registered, &options, &quiet).unwrap();
+    let on_gen = generalization(&w.ctx, &generated, &options, &quiet).unwrap();
+    let at = |r: &GeneralizationReport, k| r.error_at(k, 7).unwrap();
+    for k in [
+        EncodingKind::Vertex,
+        EncodingKind::Global,
+        EncodingKind::Local,
+    ] {
+        eprintln!(
+            "{k:?} at M = 7: registrations {:.2} mm, generated {:.2} mm",
+            at(&on_reg, k),
+            at(&on_gen, k)
+        );
+    }
+    let (v, g, l) = (
+        at(&on_reg, EncodingKind::Vertex),
+        at(&on_reg, EncodingKind::Global),
+        at(&on_reg, EncodingKind::Local),
+    );
+    assert!(l < g && g < v, "local {l}, global {g}, vertex {v} mm");
+    let g_gen = at(&on_gen, EncodingKind::Global);
+    assert!(
+        g > 1.5 * g_gen,
+        "global {g} mm on registrations vs {g_gen} mm generated"
+    );
 }
