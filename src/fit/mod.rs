@@ -23,6 +23,7 @@ pub mod error;
 pub mod jacobian;
 pub mod lm;
 pub mod prior;
+pub mod refine;
 pub mod schedule;
 pub mod stats;
 
