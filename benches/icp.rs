@@ -1,6 +1,8 @@
 //! Registration benchmarks: one point-to-plane ICP iteration on two booth
-//! views (5 mm voxels), the six-view merge of the 640×480 demo session, and
-//! back-projection + grid normals of one 640×480 frame.
+//! views (5 mm voxels), the six-view merge of the 640×480 demo session (the
+//! default options and the previous schedule: every stage at 6000 points,
+//! no outlier removal), and back-projection + grid normals of one 640×480
+//! frame.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use scanbooth::depth::{ProcessOptions, backproject, estimate_grid_normals, process_view};
@@ -87,6 +89,23 @@ fn bench(c: &mut Criterion) {
                     0,
                 )
                 .expect("merge"),
+            )
+        })
+    });
+    // The schedule before the per-stage point budgets and the outlier
+    // removal (6000 points per view in every stage), for a ratio measured
+    // in the same run.
+    let previous = MultiviewOptions {
+        stage_points: Vec::new(),
+        outlier_min_neighbours: 0,
+        outlier_plane_sigma: 0.0,
+        ..MultiviewOptions::default()
+    };
+    group.bench_function("six_view_merge_demo_640_previous_schedule", |b| {
+        b.iter(|| {
+            black_box(
+                merge_session(&session, 0, &ProcessOptions::default(), &previous, 0)
+                    .expect("merge"),
             )
         })
     });

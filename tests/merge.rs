@@ -19,13 +19,14 @@ use scanbooth::register::{
 };
 use std::path::PathBuf;
 
-/// Guards, not the bar: what the merge reaches at 640×480 (worst camera,
-/// with margin). The issue's bar is 0.2° and 2 mm: rotations meet it, the
-/// camera centre is at it (measured 0.072° / 2.00 mm with camera 0 fixed,
-/// 0.049° / 1.87 mm with camera 3, denoised symmetric point-to-plane), and
-/// the outliers + missing case misses it (below); docs/registration.md.
+/// What the merge reaches at 640×480 (worst camera): measured 0.075° /
+/// 1.53 mm with camera 0 fixed and 0.059° / 1.49 mm with camera 3 (denoised
+/// symmetric point-to-plane after radius + plane outlier removal), so the
+/// issue's bar (0.2°, 2 mm) is asserted for the camera centre and a tighter
+/// guard for the rotation. The figure scatters by ±0.5 mm with small changes
+/// of the point set (docs/registration.md, "Outliers").
 const GUARD_ROTATION_DEG: f64 = 0.1;
-const GUARD_TRANSLATION_MM: f64 = 2.6;
+const GUARD_TRANSLATION_MM: f64 = 2.0;
 
 fn session(name: &str) -> (Session, Rig) {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -220,8 +221,9 @@ fn lowres_320_merge_accuracy() {
         out.report.iterations, out.report.termination
     );
     // Guard: what 320×240 reaches (4× fewer points, coarser depth;
-    // measured 0.345° / 13.4 mm, was 0.53° / 19.7 mm before the denoised
-    // surface): docs/registration.md.
+    // measured 0.363° / 13.9 mm, 0.345° / 13.4 mm before the outlier
+    // removal, 0.53° / 19.7 mm before the denoised surface):
+    // docs/registration.md.
     assert!(deg < 0.45 && mm < 17.0, "{deg}° {mm} mm");
 }
 
@@ -270,10 +272,11 @@ fn outliers_and_missing_pixels_stay_within_the_bound() {
         "outliers + missing: {} iterations {:?}; errors {errors:.3?}; worst {deg:.4}° {mm:.3} mm",
         result.iterations, result.termination
     );
-    // Guard: measured 0.160° and 5.37 mm (was 0.27° / 10.4 mm before the
-    // denoised surface); the issue asks for the 640×480 bar (0.2°, 2 mm)
-    // here too: the rotation meets it, the camera centre does not.
-    assert!(deg < 0.2 && mm < 7.0, "{deg}° {mm} mm");
+    // Guard: measured 0.121° and 2.67 mm with the outlier removal (was
+    // 0.160° / 5.37 mm without it, 0.27° / 10.4 mm before the denoised
+    // surface); the issue asks for the 640×480 bar (0.2°, 2 mm) here too:
+    // the rotation meets it, the camera centre misses it by 0.7 mm.
+    assert!(deg < 0.2 && mm < 3.2, "{deg}° {mm} mm");
 }
 
 /// One slambook2 camera (intrinsics.json; the pose line tx ty tz qx qy qz qw,
@@ -331,6 +334,11 @@ fn slambook_five_real_views_align_better_after_the_merge() {
     };
     let options = MultiviewOptions {
         stages: vec![stage(0.1, 0.05), stage(0.05, 0.02)],
+        stage_points: Vec::new(),
+        // 2 cm voxels: a clean surface has fewer than the default's 8
+        // points within 2.5 cm (that count is set for 5 mm voxels).
+        outlier_min_neighbours: 0,
+        outlier_plane_sigma: 0.0,
         ..Default::default()
     };
     let result = refine_views(&vs, 0, &options).unwrap();
@@ -567,19 +575,19 @@ fn explore() {
                     .collect();
                 worst(&pose_errors(&poses, &low_truth, 0))
             }
-            "outliers" => {
+            "outliers" | "missing_only" | "outliers_only" => {
                 let mut imgs = images(&demo, &truth);
                 let recorded = perturb(&truth, 13, 3.0, 0.03);
                 let mut rng = ChaCha8Rng::seed_from_u64(14);
                 for img in &mut imgs {
                     for d in &mut img.data {
-                        if rng.random_range(0.0..1.0) < 0.3 {
+                        if rng.random_range(0.0..1.0) < 0.3 && case != "outliers_only" {
                             *d = 0;
                         }
                     }
                 }
                 let mut vs = views(&recorded, &imgs, &process);
-                for v in &mut vs {
+                for v in vs.iter_mut().filter(|_| case != "missing_only") {
                     let cloud = &mut v.points_world;
                     let b = cloud.bounds().unwrap();
                     let count = cloud.len() / 5;

@@ -152,9 +152,33 @@ pub fn find_floor(
     if candidates.len() < 3 {
         return None;
     }
-    let count = |plane: &Plane| {
+    // Every inlier of an acceptable plane (tilt θ ≤ max angle, height at
+    // the origin h₀ within max_height_offset of the floor) is in `near`:
+    // |n·p − offset| ≤ tol with n.y = cos θ gives
+    // |p.y − h₀| ≤ tol / cos θ + r·tan θ. Counting there gives the same
+    // counts as over every point, at a fraction of the cost.
+    let cos = options.max_normal_angle_deg.to_radians().cos();
+    let reach = if cos > 1e-6 {
+        options.max_height_offset + floor.tolerance / cos + 1e-9
+    } else {
+        f64::INFINITY
+    };
+    let near: Vec<DVec3> = points
+        .iter()
+        .copied()
+        .filter(|p| {
+            let r = (p.x * p.x + p.z * p.z).sqrt();
+            (p.y - floor.height).abs() <= reach + r * tan.abs()
+        })
+        .collect();
+    let count_all = |plane: &Plane| {
         points
             .iter()
+            .filter(|&&p| plane.distance(p).abs() <= floor.tolerance)
+            .count()
+    };
+    let count = |plane: &Plane| {
+        near.iter()
             .filter(|&&p| plane.distance(p).abs() <= floor.tolerance)
             .count()
     };
@@ -197,7 +221,7 @@ pub fn find_floor(
     }
     Some(FloorFit {
         plane,
-        inliers: count(&plane),
+        inliers: count_all(&plane),
     })
 }
 

@@ -29,6 +29,7 @@ pub mod gicp;
 pub mod icp;
 pub mod larap;
 pub mod multiview;
+mod neighbourhood;
 mod occupancy;
 pub mod rig_refine;
 pub mod robust;

@@ -25,6 +25,7 @@ use super::icp::{
     IcpTarget, NormalEquations, PointToPlane, Stage, Termination, exp_update,
     relative_change_small, solve_spd, update_is_small, validate_common,
 };
+use super::neighbourhood::{Moments, neighbourhood_moments};
 use super::{Kernel, RegisterError};
 use crate::calib::Rig;
 use crate::depth::{ProcessOptions, process_view};
@@ -131,6 +132,28 @@ pub struct MultiviewOptions {
     /// a 0.3° / 3 mm calibration error lowers it by 27-42 %.
     #[serde(default = "default_min_rmse_gain")]
     pub min_rmse_gain: f64,
+    /// Radius outlier removal before the refinement: points with fewer than
+    /// this many points (themselves included) within `normal_radius` are
+    /// left out of the refinement, before its normals and denoised surface
+    /// are computed (they stay in the merged cloud). 0 (or `normal_radius`
+    /// 0) removes none; a missing JSON field means 0 (what reports written
+    /// before it ran with).
+    #[serde(default)]
+    pub outlier_min_neighbours: usize,
+    /// Points farther from their `normal_radius` neighbourhood's fitted
+    /// plane than this many σ (σ² = the neighbourhood's mean squared
+    /// distance to the plane) are left out of the refinement too; 0: no
+    /// such test.
+    #[serde(default)]
+    pub outlier_plane_sigma: f64,
+    /// Per stage (same order as `stages`), the source points per view and
+    /// pair at most in that stage, replacing `max_points_per_view`; a
+    /// missing or 0 entry uses `max_points_per_view`. The coarse stages only
+    /// have to bring the views within the fine gates, and their wide gates
+    /// make every nearest-neighbour search expensive (docs/registration.md,
+    /// timing).
+    #[serde(default)]
+    pub stage_points: Vec<usize>,
 }
 
 fn default_incidence() -> f64 {
@@ -174,11 +197,29 @@ impl Default for MultiviewOptions {
             plane: default_plane(),
             denoise: true,
             min_rmse_gain: default_min_rmse_gain(),
+            // Radius outlier removal (8 points within 2.5 cm) and a 3σ plane
+            // test: measured on the outliers + missing-pixels case and the
+            // clean ones (docs/registration.md, "Outliers").
+            outlier_min_neighbours: 8,
+            outlier_plane_sigma: 3.0,
+            // The two coarse stages' wide gates make each nearest search
+            // several times dearer; 1000 / 1500 / 3000 points there reach
+            // the same final poses as 6000 (docs/registration.md, timing).
+            stage_points: vec![1000, 1500, 3000],
         }
     }
 }
 
 impl MultiviewOptions {
+    /// The source points per view and pair of stage `index`
+    /// (`stage_points`, else `max_points_per_view`).
+    fn stage_budget(&self, index: usize) -> usize {
+        match self.stage_points.get(index) {
+            Some(&k) if k > 0 => k,
+            _ => self.max_points_per_view,
+        }
+    }
+
     /// Checks every field (named in the error).
     pub fn validate(&self) -> Result<(), RegisterError> {
         validate_common(
@@ -190,6 +231,7 @@ impl MultiviewOptions {
                 ("min_update_rad", self.min_update_rad),
                 ("min_update_m", self.min_update_m),
                 ("normal_radius", self.normal_radius),
+                ("outlier_plane_sigma", self.outlier_plane_sigma),
             ],
         )?;
         if !(self.max_incidence_deg > 0.0 && self.max_incidence_deg <= 90.0) {
@@ -204,6 +246,13 @@ impl MultiviewOptions {
                 field: "min_rmse_gain".into(),
                 value: self.min_rmse_gain,
                 expected: "a fraction in [0, 1)",
+            });
+        }
+        if self.stage_points.len() > self.stages.len() {
+            return Err(RegisterError::BadOption {
+                field: "stage_points".into(),
+                value: self.stage_points.len() as f64,
+                expected: "at most one entry per stage (set it together with stages)",
             });
         }
         if self.max_points_per_view == 0 {
@@ -310,6 +359,25 @@ impl Problem<'_> {
         distance: f64,
         kernel: &Kernel,
     ) -> Vec<NormalEquations> {
+        self.pair_equations_with(deltas, distance, kernel, &self.strides)
+    }
+
+    /// Per view, the stride that samples at most `budget` source points.
+    fn strides_for(&self, budget: usize) -> Vec<usize> {
+        self.views
+            .iter()
+            .map(|v| v.points_world.len().div_ceil(budget.max(1)).max(1))
+            .collect()
+    }
+
+    /// [`Problem::pair_equations`] with the given per-view source strides.
+    fn pair_equations_with(
+        &self,
+        deltas: &[RigidTransform],
+        distance: f64,
+        kernel: &Kernel,
+        strides: &[usize],
+    ) -> Vec<NormalEquations> {
         let n = self.views.len();
         (0..n * n)
             .into_par_iter()
@@ -321,7 +389,7 @@ impl Problem<'_> {
                 let p2p = PointToPlane {
                     positions: &self.views[a].points_world.positions,
                     normals: self.views[a].points_world.normals.as_deref(),
-                    stride: self.strides[a],
+                    stride: strides[a],
                 };
                 let a_to_b = deltas[b].inverse().compose(&deltas[a]);
                 if let (Some(cov), Some(normals)) = (
@@ -332,7 +400,7 @@ impl Problem<'_> {
                         &self.views[a].points_world.positions,
                         normals,
                         &cov[a],
-                        self.strides[a],
+                        strides[a],
                         &self.targets[b],
                         &cov[b],
                         &a_to_b,
@@ -446,23 +514,35 @@ impl Sums {
     }
 }
 
-/// The views as the refinement uses them: neighbourhood normals (and the
-/// denoised surface) when `normal_radius > 0`, grazing points dropped when
-/// `max_incidence_deg < 90`; borrowed unchanged otherwise.
+/// The views as the refinement uses them: when `normal_radius > 0`,
+/// outliers left out ([`outliers`], `outlier_*` options) and neighbourhood
+/// normals (and the denoised surface) computed on what is left; grazing
+/// points dropped when `max_incidence_deg < 90`; borrowed unchanged
+/// otherwise. The views are prepared in parallel.
 fn prepare_views<'a>(views: &'a [View], options: &MultiviewOptions) -> Cow<'a, [View]> {
     if !(options.normal_radius > 0.0 || options.max_incidence_deg < 90.0) {
         return Cow::Borrowed(views);
     }
     Cow::Owned(
         views
-            .iter()
+            .par_iter()
             .map(|v| {
                 let cloud = if options.normal_radius > 0.0 {
-                    with_neighbourhood_normals(
+                    let flagged = outliers(
                         &v.points_world,
                         options.normal_radius,
-                        options.denoise,
-                    )
+                        options.outlier_min_neighbours,
+                        options.outlier_plane_sigma,
+                    );
+                    let cleaned = if flagged.iter().any(|&f| f) {
+                        let mut kept = v.points_world.clone();
+                        let keep: Vec<bool> = flagged.iter().map(|f| !f).collect();
+                        crate::depth::retain_cloud(&mut kept, &keep);
+                        Cow::Owned(kept)
+                    } else {
+                        Cow::Borrowed(&v.points_world)
+                    };
+                    with_neighbourhood_normals(&cleaned, options.normal_radius, options.denoise)
                 } else {
                     v.points_world.clone()
                 };
@@ -547,6 +627,19 @@ impl Shot<'_> {
     ) -> Vec<NormalEquations> {
         self.problem
             .pair_equations(&self.local(deltas), distance, kernel)
+    }
+
+    /// [`Shot::equations`] with at most `budget` source points per view.
+    fn equations_budget(
+        &self,
+        deltas: &[RigidTransform],
+        distance: f64,
+        kernel: &Kernel,
+        budget: usize,
+    ) -> Vec<NormalEquations> {
+        let strides = self.problem.strides_for(budget);
+        self.problem
+            .pair_equations_with(&self.local(deltas), distance, kernel, &strides)
     }
 }
 
@@ -642,12 +735,13 @@ fn solve_joint(
     } else {
         Termination::MaxIterations
     };
-    'stages: for stage in options.stages.iter().filter(|_| dim > 0) {
+    'stages: for (index, stage) in options.stages.iter().enumerate().filter(|_| dim > 0) {
         let d = stage.max_correspondence_distance;
+        let budget = options.stage_budget(index);
         let equations = |deltas: &[RigidTransform]| -> Vec<Vec<NormalEquations>> {
             shots
                 .iter()
-                .map(|s| s.equations(deltas, d, &stage.kernel))
+                .map(|s| s.equations_budget(deltas, d, &stage.kernel, budget))
                 .collect()
         };
         let mut eqs = equations(&deltas);
@@ -1194,12 +1288,44 @@ type Vec3Like = glam::Vec3;
 /// points with fewer keep their input normal.
 const MIN_NORMAL_NEIGHBOURS: usize = 6;
 
+/// Smallest σ of the plane outlier test (m): 0.1 mm, far below any depth
+/// sensor's noise and far above f32 rounding.
+const MIN_PLANE_SIGMA_M: f64 = 1e-4;
+
+/// The plane fitted to a neighbourhood (moments taken about `p`, m): unit
+/// normal (eigenvector of the smallest eigenvalue of the scatter), the
+/// neighbourhood mean (m) and that smallest eigenvalue (Σ of squared
+/// distances to the plane, m²). `None` below [`MIN_NORMAL_NEIGHBOURS`]
+/// points or for a line, a single point or a non-finite result.
+fn fit_plane(m: &Moments, p: glam::DVec3) -> Option<(glam::DVec3, glam::DVec3, f64)> {
+    if m.count < MIN_NORMAL_NEIGHBOURS {
+        return None;
+    }
+    let eigen = nalgebra::SymmetricEigen::new(m.scatter());
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&i, &j| eigen.eigenvalues[i].total_cmp(&eigen.eigenvalues[j]));
+    // A line or a single point has no plane.
+    if eigen.eigenvalues[order[1]].is_nan() || eigen.eigenvalues[order[1]] <= 0.0 {
+        return None;
+    }
+    let e = eigen.eigenvectors.column(order[0]);
+    let n = glam::DVec3::new(e[0], e[1], e[2]);
+    let len = n.length();
+    if !(len.is_finite() && len > 0.0) {
+        return None;
+    }
+    Some((n / len, m.mean(p), eigen.eigenvalues[order[0]].max(0.0)))
+}
+
 /// `cloud` (m, with unit normals) with every normal replaced by the
 /// eigenvector of the smallest eigenvalue of the covariance of the points
 /// within `radius` (m), flipped to agree with the input normal (which faces
-/// the camera). Points with fewer than [`MIN_NORMAL_NEIGHBOURS`] neighbours,
-/// non-finite points and degenerate neighbourhoods keep their input normal.
-/// A cloud without normals is returned unchanged.
+/// the camera); with `project`, every point moved onto that plane through
+/// the neighbourhood mean. Points with fewer than [`MIN_NORMAL_NEIGHBOURS`]
+/// neighbours, non-finite points and degenerate neighbourhoods keep their
+/// input normal and position. A cloud without normals is returned
+/// unchanged. Neighbourhoods from [`neighbourhood_moments`] (exactly the
+/// points a kd-tree radius query returns).
 pub(crate) fn with_neighbourhood_normals(
     cloud: &PointCloud,
     radius: f64,
@@ -1208,43 +1334,18 @@ pub(crate) fn with_neighbourhood_normals(
     let Some(input) = cloud.normals.as_deref() else {
         return cloud.clone();
     };
-    let tree = crate::geom::KdTree::build(&cloud.positions);
+    let moments = neighbourhood_moments(&cloud.positions, radius);
     let fitted: Vec<(glam::Vec3, glam::Vec3)> = cloud
         .positions
         .par_iter()
         .zip(input)
-        .map(|(p, n_in)| {
-            let hits = tree.within_radius(*p, radius as f32);
-            if hits.len() < MIN_NORMAL_NEIGHBOURS {
-                return (*p, *n_in);
-            }
-            let mut mean = glam::DVec3::ZERO;
-            for h in &hits {
-                mean += cloud.positions[h.index].as_dvec3();
-            }
-            mean /= hits.len() as f64;
-            let mut cov = nalgebra::Matrix3::<f64>::zeros();
-            for h in &hits {
-                let d = cloud.positions[h.index].as_dvec3() - mean;
-                let d = nalgebra::Vector3::new(d.x, d.y, d.z);
-                cov += d * d.transpose();
-            }
-            let eigen = nalgebra::SymmetricEigen::new(cov);
-            let mut order = [0usize, 1, 2];
-            order.sort_by(|&i, &j| eigen.eigenvalues[i].total_cmp(&eigen.eigenvalues[j]));
-            // A line or a single point has no plane.
-            if eigen.eigenvalues[order[1]].is_nan() || eigen.eigenvalues[order[1]] <= 0.0 {
-                return (*p, *n_in);
-            }
-            let e = eigen.eigenvectors.column(order[0]);
-            let n = glam::DVec3::new(e[0], e[1], e[2]);
-            let len = n.length();
-            if !(len.is_finite() && len > 0.0) {
-                return (*p, *n_in);
-            }
-            let n = n / len;
-            let n = if n.dot(n_in.as_dvec3()) < 0.0 { -n } else { n };
+        .zip(&moments)
+        .map(|((p, n_in), m)| {
             let pd = p.as_dvec3();
+            let Some((n, mean, _)) = m.as_ref().and_then(|m| fit_plane(m, pd)) else {
+                return (*p, *n_in);
+            };
+            let n = if n.dot(n_in.as_dvec3()) < 0.0 { -n } else { n };
             let moved = if project {
                 pd - n * n.dot(pd - mean)
             } else {
@@ -1258,6 +1359,47 @@ pub(crate) fn with_neighbourhood_normals(
         normals: Some(fitted.iter().map(|f| f.1).collect()),
         ..cloud.clone()
     }
+}
+
+/// Which points of `cloud` (m) are outliers for the refinement: fewer than
+/// `min_neighbours` points (itself included) within `radius` (m) — radius
+/// outlier removal, as Open3D's `remove_radius_outlier` — or, when
+/// `plane_sigma > 0`, farther from their neighbourhood's fitted plane than
+/// `plane_sigma · σ` with `σ² = λ_min / n` the mean squared distance of the
+/// neighbourhood to that plane (at least [`MIN_PLANE_SIGMA_M`], so an exact
+/// plane's rounding flags nothing). Non-finite points are not flagged (no view
+/// of them is used anyway). 0 disables either test.
+pub(crate) fn outliers(
+    cloud: &PointCloud,
+    radius: f64,
+    min_neighbours: usize,
+    plane_sigma: f64,
+) -> Vec<bool> {
+    if min_neighbours == 0 && plane_sigma <= 0.0 {
+        return vec![false; cloud.len()];
+    }
+    let moments = neighbourhood_moments(&cloud.positions, radius);
+    cloud
+        .positions
+        .par_iter()
+        .zip(&moments)
+        .map(|(p, m)| {
+            let Some(m) = m else {
+                return false;
+            };
+            if m.count < min_neighbours {
+                return true;
+            }
+            if plane_sigma > 0.0 {
+                let pd = p.as_dvec3();
+                if let Some((n, mean, lambda)) = fit_plane(m, pd) {
+                    let sigma = (lambda / m.count as f64).sqrt().max(MIN_PLANE_SIGMA_M);
+                    return n.dot(pd - mean).abs() > plane_sigma * sigma;
+                }
+            }
+            false
+        })
+        .collect()
 }
 
 /// The JSON report of a merge (what `scanbooth merge` prints/writes).
@@ -1523,6 +1665,43 @@ mod tests {
             }
         }
         assert_eq!(checked, 18 * 18);
+    }
+
+    /// A 40×40 grid (5 mm) on z = 1 with ±1 mm of alternating noise, three
+    /// isolated points 20 cm away and one point 1.5 cm off the plane in the
+    /// grid's middle: 8 neighbours within 2.5 cm flag exactly the isolated
+    /// three, the 3σ plane test adds the off-plane one, and no grid point
+    /// is flagged either way; both tests off flag nothing.
+    #[test]
+    fn outliers_flags_isolated_and_off_plane_points_only() {
+        let mut positions = Vec::new();
+        for i in 0..40 {
+            for j in 0..40 {
+                let noise = if (i + j) % 2 == 0 { 0.001 } else { -0.001 };
+                positions.push(Vec3::new(i as f32 * 0.005, j as f32 * 0.005, 1.0 + noise));
+            }
+        }
+        let grid = positions.len();
+        positions.push(Vec3::new(0.1, 0.1, 1.2));
+        positions.push(Vec3::new(-0.2, 0.1, 1.0));
+        positions.push(Vec3::new(0.1, 0.5, 0.9));
+        positions.push(Vec3::new(0.1025, 0.1025, 1.015));
+        let cloud = PointCloud {
+            normals: Some(vec![Vec3::new(0.0, 0.0, -1.0); positions.len()]),
+            positions,
+            ..Default::default()
+        };
+        let flagged = |min, sigma| -> Vec<usize> {
+            outliers(&cloud, 0.025, min, sigma)
+                .iter()
+                .enumerate()
+                .filter(|(_, f)| **f)
+                .map(|(i, _)| i)
+                .collect()
+        };
+        assert_eq!(flagged(8, 0.0), vec![grid, grid + 1, grid + 2]);
+        assert_eq!(flagged(8, 3.0), vec![grid, grid + 1, grid + 2, grid + 3]);
+        assert!(flagged(0, 0.0).is_empty());
     }
 
     /// Points whose normal is 30° / 80° from the ray to the camera: a 65°

@@ -104,6 +104,9 @@ impl Default for RefineOptions {
                 kernel: Kernel::Huber { k: 0.06 },
             },
         );
+        // The widest stage samples as few points as the next coarse one.
+        let coarse = multiview.stage_points.first().copied().unwrap_or(0);
+        multiview.stage_points.insert(0, coarse);
         RefineOptions {
             multiview,
             process: ProcessOptions::default(),
