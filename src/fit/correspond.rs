@@ -131,9 +131,31 @@ pub fn make_pairs(
     scan: &ScanData,
     options: &PairOptions,
 ) -> Pairs {
+    make_pairs_with(
+        samples,
+        sample_weights,
+        positions,
+        normals,
+        scan,
+        &scan.samples,
+        options,
+    )
+}
+
+/// [`make_pairs`] querying scan → model from the scan points `scan_samples`
+/// (indices into `scan.positions`) instead of `scan.samples`.
+pub fn make_pairs_with(
+    samples: &[usize],
+    sample_weights: &[f64],
+    positions: &[DVec3],
+    normals: &[Vec3],
+    scan: &ScanData,
+    scan_samples: &[usize],
+    options: &PairOptions,
+) -> Pairs {
     let cos_max = options.max_normal_angle_deg.to_radians().cos();
     let max_sq = options.max_dist * options.max_dist;
-    let queries = samples.len() + scan.samples.len();
+    let queries = samples.len() + scan_samples.len();
     let norm = 1.0 / (options.sigma * options.sigma * queries.max(1) as f64);
     let mut quadrics = vec![Quadric::ZERO; samples.len()];
     let mut used = vec![false; samples.len()];
@@ -167,8 +189,7 @@ pub fn make_pairs(
     // scan → model
     let sample_points: Vec<Vec3> = samples.iter().map(|&i| positions[i].as_vec3()).collect();
     let model_tree = KdTree::build(&sample_points);
-    let s2m: Vec<Option<(usize, f64, DVec3, DVec3)>> = scan
-        .samples
+    let s2m: Vec<Option<(usize, f64, DVec3, DVec3)>> = scan_samples
         .par_iter()
         .map(|&k| {
             let s = scan.positions[k];

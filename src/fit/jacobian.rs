@@ -34,6 +34,7 @@ use crate::model::encoding::Encoding;
 use crate::model::instance::InstancePose;
 use glam::{DMat3, DQuat, DVec3};
 use rayon::prelude::*;
+use std::sync::{Arc, Mutex};
 
 /// The fit's state: a pose of the model's skeleton and shape coefficients.
 #[derive(Debug, Clone, PartialEq)]
@@ -119,6 +120,10 @@ pub struct Posed {
     pub frames: Vec<RigidTransform>,
     /// `D_jm` = ∂t_j/∂β_m, row-major bone × component.
     dt_dbeta: Vec<DVec3>,
+    /// The bone-vertex features `x(β) = μ + Σ_m β_m σ_m e_m` (the first
+    /// [`LocalEncoding::bone_vertex_dim`] feature entries, m × weight in
+    /// the bone frames), shared by the states of one β.
+    features: Arc<Vec<f64>>,
 }
 
 impl Posed {
@@ -153,7 +158,18 @@ pub struct Evaluator<'a> {
     ancestors: Vec<Vec<usize>>,
     /// Feature index of each (vertex, slot) influence, per vertex start.
     starts: Vec<usize>,
+    /// The last bone-vertex features computed, by β (at most
+    /// [`FEATURE_CACHE`]): the rigid and pose stages keep β, and an
+    /// accepted step's β is posed again at the next iteration (of each of
+    /// the concurrent kernel runs).
+    feature_cache: Mutex<Vec<(Vec<f64>, Arc<Vec<f64>>)>>,
 }
+
+/// β values whose bone-vertex features [`Evaluator`] keeps.
+const FEATURE_CACHE: usize = 4;
+
+/// Feature entries per parallel chunk of [`Evaluator::pose`]'s features.
+const FEATURE_CHUNK: usize = 8192;
 
 impl<'a> Evaluator<'a> {
     /// Prepares the evaluator with the first `components` PCA components
@@ -217,7 +233,47 @@ impl<'a> Evaluator<'a> {
             offset_basis,
             ancestors,
             starts,
+            feature_cache: Mutex::new(Vec::with_capacity(FEATURE_CACHE)),
         })
+    }
+
+    /// The bone-vertex features for `beta` ([`Posed`]'s): `x_f = μ_f + Σ_m
+    /// (β_m σ_m) e_m[f]`, summed in component order (the same arithmetic as
+    /// one vertex at a time), over the bone-vertex entries, in parallel
+    /// chunks; cached by β.
+    fn bone_features(&self, beta: &[f64]) -> Arc<Vec<f64>> {
+        if let Ok(cache) = self.feature_cache.lock()
+            && let Some((_, f)) = cache.iter().find(|(b, _)| b.as_slice() == beta)
+        {
+            return Arc::clone(f);
+        }
+        let pca = self.model.pca;
+        let dim = self.model.encoding.bone_vertex_dim().min(pca.dim());
+        let scales: Vec<f64> = beta
+            .iter()
+            .zip(&self.std_devs)
+            .map(|(b, s)| *b * *s)
+            .collect();
+        let mut x = pca.mean()[..dim].to_vec();
+        x.par_chunks_mut(FEATURE_CHUNK)
+            .enumerate()
+            .for_each(|(c, out)| {
+                let lo = c * FEATURE_CHUNK;
+                for (m, s) in scales.iter().enumerate() {
+                    let e = &pca.component(m)[lo..lo + out.len()];
+                    for (o, v) in out.iter_mut().zip(e) {
+                        *o += *s * *v;
+                    }
+                }
+            });
+        let x = Arc::new(x);
+        if let Ok(mut cache) = self.feature_cache.lock() {
+            if cache.len() >= FEATURE_CACHE {
+                cache.remove(0);
+            }
+            cache.push((beta.to_vec(), Arc::clone(&x)));
+        }
+        x
     }
 
     /// Number of shape components (β count).
@@ -293,26 +349,25 @@ impl<'a> Evaluator<'a> {
                 .collect(),
             frames,
             dt_dbeta: dt,
+            features: self.bone_features(&state.beta),
         })
     }
 
-    /// Bone vertex `x_ij` (m × weight, bone frame) of feature index `f`.
-    fn bone_vertex(&self, f: usize, beta: &[f64]) -> DVec3 {
-        let pca = self.model.pca;
-        let mu = pca.mean();
-        let mut x = DVec3::new(mu[f], mu[f + 1], mu[f + 2]);
-        for (m, b) in beta.iter().enumerate() {
-            let e = pca.component(m);
-            x += (*b * self.std_devs[m]) * DVec3::new(e[f], e[f + 1], e[f + 2]);
+    /// Bone vertex `x_ij` (m × weight, bone frame) of feature index `f`
+    /// at the posed state's β.
+    fn bone_vertex(posed: &Posed, f: usize) -> DVec3 {
+        let x = &posed.features;
+        match x.get(f..f + 3) {
+            Some(c) => DVec3::new(c[0], c[1], c[2]),
+            None => DVec3::NAN,
         }
-        x
     }
 
     /// Position of body vertex `i` (world m).
     pub fn vertex(&self, posed: &Posed, i: usize) -> DVec3 {
         let mut v = DVec3::ZERO;
         for (s, inf) in self.model.encoding.weights().vertex(i).iter().enumerate() {
-            let x = self.bone_vertex(self.starts[i] + 3 * s, &posed.beta);
+            let x = Self::bone_vertex(posed, self.starts[i] + 3 * s);
             let t = &posed.frames[inf.bone as usize];
             v += t.rotation * x + inf.weight * t.translation;
         }
@@ -349,7 +404,7 @@ impl<'a> Evaluator<'a> {
         for (s, inf) in self.model.encoding.weights().vertex(i).iter().enumerate() {
             let j = inf.bone as usize;
             let f = self.starts[i] + 3 * s;
-            let x = self.bone_vertex(f, &posed.beta);
+            let x = Self::bone_vertex(posed, f);
             let t = &posed.frames[j];
             let term = t.rotation * x + inf.weight * t.translation;
             v += term;

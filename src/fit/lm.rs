@@ -54,10 +54,12 @@ pub fn data_normal_equations(
                 let r = q.half_gradient(jac.position);
                 sc.clear();
                 sc.extend(jac.columns.iter().map(|(_, c)| q.s * *c));
-                for (ia, ca) in &jac.columns {
+                // One triangle of H: each unordered pair of columns once
+                // (H is symmetric; mirrored below).
+                for (a, (ia, ca)) in jac.columns.iter().enumerate() {
                     g[*ia] += ca.dot(r);
                     let row = &mut h[ia * p..(ia + 1) * p];
-                    for ((ib, _), scb) in jac.columns.iter().zip(&sc) {
+                    for ((ib, _), scb) in jac.columns[..=a].iter().zip(&sc[..=a]) {
                         row[*ib] += ca.dot(*scb);
                     }
                 }
@@ -72,6 +74,17 @@ pub fn data_normal_equations(
                 (h1, g1, e1 + e2)
             },
         );
+    // Each off-diagonal pair was accumulated into one of (a, b), (b, a)
+    // (the columns come in unknown order, so the lower one); the sum is
+    // exact (the other is 0) and makes H symmetric.
+    let mut h = h;
+    for a in 0..p {
+        for b in a + 1..p {
+            let s = h[a * p + b] + h[b * p + a];
+            h[a * p + b] = s;
+            h[b * p + a] = s;
+        }
+    }
     (
         NormalEquations {
             h: DMatrix::from_row_slice(p, p, &h),

@@ -21,12 +21,12 @@
 //! `iterations` (max iterations).
 
 use super::FitModel;
-use super::correspond::{PairOptions, Pairs, ScanData, make_pairs};
+use super::correspond::{PairOptions, Pairs, ScanData, make_pairs_with};
 use super::error::FitError;
 use super::jacobian::{Evaluator, FitState, ParamLayout};
 use super::lm::{add_priors, damped_step, data_normal_equations};
 use super::prior::{AxisRanges, JointLimits, PriorWeights, prior_energy, prior_residuals};
-use super::stats::{ResidualStats, one_rings, residual_stats, vertex_normals};
+use super::stats::{ResidualStats, model_to_scan_mean, one_rings, residual_stats, vertex_normals};
 use crate::geom::{KdTree, PointCloud, TriMesh};
 use crate::model::instance::InstancePose;
 use crate::register::Kernel;
@@ -63,6 +63,10 @@ pub struct StageOptions {
     /// This stage's Tukey threshold factor (multiplies
     /// [`FitOptions::kernel_factor`]).
     pub kernel_scale: f64,
+    /// The stage pairs every `sample_stride`-th model sample and scan
+    /// sample (≥ 1; 1: all of [`FitOptions::model_samples`] and
+    /// [`FitOptions::scan_samples`]).
+    pub sample_stride: usize,
 }
 
 /// How to fit.
@@ -113,6 +117,11 @@ pub struct FitOptions {
     /// shortened in proportion); the kept facing then runs the whole first
     /// stage.
     pub facing_iterations: usize,
+    /// The facing trials (their short first stage and their score) use
+    /// every `facing_subsample`-th model sample and scan sample (≥ 1; 1:
+    /// all). Only the choice of facing depends on it: the kept facing
+    /// restarts from its initial state with every sample.
+    pub facing_subsample: usize,
     /// The schedule.
     pub stages: Vec<StageOptions>,
     /// Alternative Tukey scales of the second stage (the pose stage),
@@ -125,6 +134,13 @@ pub struct FitOptions {
     pub pose_kernel_alternatives: Vec<f64>,
     /// Convergence: the largest step component (m, rad, std) below this.
     pub step_tolerance: f64,
+    /// Convergence: after annealing, [`FitOptions::energy_patience`]
+    /// accepted steps in a row that each lower the energy (with their
+    /// pairs) by less than this fraction of it, `(E₀ − E₁) < tol · E₀`.
+    /// 0: off.
+    pub energy_tolerance: f64,
+    /// Consecutive small-gain steps that end a stage (≥ 1).
+    pub energy_patience: usize,
     /// Truncation τ of the facing score (m).
     pub facing_tau: f64,
     /// Scan points within this distance of the fitted mesh are inliers (m).
@@ -203,6 +219,7 @@ impl Default for FitOptions {
             limits: JointLimits::default(),
             facings_deg: vec![0.0, 90.0, 180.0, 270.0],
             facing_iterations: 5,
+            facing_subsample: 4,
             stages: vec![
                 StageOptions {
                     kind: StageKind::Rigid,
@@ -211,6 +228,7 @@ impl Default for FitOptions {
                     max_dist: [0.20, 0.06],
                     prior: [pw(0.0, 0.0, 0.0); 2],
                     kernel_scale: 1.0,
+                    sample_stride: 1,
                 },
                 StageOptions {
                     kind: StageKind::Pose,
@@ -219,6 +237,7 @@ impl Default for FitOptions {
                     max_dist: [0.08, 0.03],
                     prior: [pw(0.0, 1e-1, 10.0), pw(0.0, 1e-2, 10.0)],
                     kernel_scale: 1.0,
+                    sample_stride: 1,
                 },
                 StageOptions {
                     kind: StageKind::PoseShape,
@@ -227,10 +246,13 @@ impl Default for FitOptions {
                     max_dist: [0.04, 0.015],
                     prior: [pw(1e-2, 1e-2, 10.0), pw(1e-3, 1e-3, 10.0)],
                     kernel_scale: 1.0,
+                    sample_stride: 1,
                 },
             ],
             pose_kernel_alternatives: vec![1.5],
             step_tolerance: 1e-4,
+            energy_tolerance: 2e-4,
+            energy_patience: 1,
             facing_tau: 0.05,
             inlier_threshold: 0.01,
             plausible_mean: 0.03,
@@ -352,6 +374,9 @@ fn check_options(o: &FitOptions) -> Result<(), FitError> {
             ),
         );
     }
+    if o.facing_subsample == 0 {
+        return bad("facing_subsample".into(), "≥ 1", "0".into());
+    }
     for (name, v) in [
         ("sigma", o.sigma),
         ("kernel_factor", o.kernel_factor),
@@ -362,6 +387,13 @@ fn check_options(o: &FitOptions) -> Result<(), FitError> {
         if !pos(v) {
             return bad(name.into(), "a positive finite number", v.to_string());
         }
+    }
+    if !(o.energy_tolerance.is_finite() && o.energy_tolerance >= 0.0) {
+        return bad(
+            "energy_tolerance".into(),
+            "a finite number ≥ 0",
+            o.energy_tolerance.to_string(),
+        );
     }
     if let Some(k) = o.pose_kernel_alternatives.iter().find(|k| !pos(**k)) {
         return bad(
@@ -399,6 +431,9 @@ fn check_options(o: &FitOptions) -> Result<(), FitError> {
                 format!("{} iterations, max_dist {:?}", s.iterations, s.max_dist),
             );
         }
+        if s.sample_stride == 0 {
+            return bad(format!("stages[{i}].sample_stride"), "≥ 1", "0".into());
+        }
         if !pos(s.kernel_scale) {
             return bad(
                 format!("stages[{i}].kernel_scale"),
@@ -420,6 +455,15 @@ fn check_options(o: &FitOptions) -> Result<(), FitError> {
         }
     }
     Ok(())
+}
+
+/// Every `stride`-th entry of `v` (borrowed for stride 1).
+fn thin_samples(v: &[usize], stride: usize) -> Cow<'_, [usize]> {
+    if stride <= 1 {
+        Cow::Borrowed(v)
+    } else {
+        Cow::Owned(v.iter().step_by(stride).copied().collect())
+    }
 }
 
 /// Every `ceil(n / k)`-th index of `0..n` (at most about `k`).
@@ -484,6 +528,22 @@ impl Problem<'_, '_> {
         let mut energy = f64::NAN;
         let mut pairs_count = (0, 0);
         let mut it = 0;
+        let mut small_gains = 0;
+        // The stage's samples (every `sample_stride`-th).
+        let stride = stage.sample_stride.max(1);
+        let samples = thin_samples(&self.samples, stride);
+        let scan_samples = thin_samples(&self.scan.samples, stride);
+        let sample_weights: Cow<'_, [f64]> = if stride == 1 {
+            Cow::Borrowed(&self.sample_weights)
+        } else {
+            Cow::Owned(
+                self.sample_weights
+                    .iter()
+                    .step_by(stride)
+                    .copied()
+                    .collect(),
+            )
+        };
         while it < stage.iterations {
             let t = if stage.anneal <= 1 {
                 1.0
@@ -508,12 +568,13 @@ impl Problem<'_, '_> {
             let posed = self.ev.pose(state)?;
             let positions = self.ev.vertices(&posed);
             let normals = vertex_normals(&positions, self.ev.model().triangles);
-            let pairs = make_pairs(
-                &self.samples,
-                &self.sample_weights,
+            let pairs = make_pairs_with(
+                &samples,
+                &sample_weights,
                 &positions,
                 &normals,
                 &self.scan,
+                &scan_samples,
                 &self.pair_options(max_dist, stage.kernel_scale),
             );
             pairs_count = (pairs.model_to_scan, pairs.scan_to_model);
@@ -546,7 +607,13 @@ impl Problem<'_, '_> {
                 Some((cand, e1, step_max)) => {
                     *state = cand;
                     energy = e1;
-                    if t >= 1.0 && step_max < self.options.step_tolerance {
+                    if t >= 1.0 && e0 - e1 < self.options.energy_tolerance * e0 {
+                        small_gains += 1;
+                    } else {
+                        small_gains = 0;
+                    }
+                    let small_gain = small_gains >= self.options.energy_patience.max(1);
+                    if t >= 1.0 && (step_max < self.options.step_tolerance || small_gain) {
                         termination = Termination::Converged;
                         break;
                     }
@@ -787,7 +854,10 @@ fn fit_impl(
     } else {
         strided(ev.vertex_count(), options.model_samples)
     };
-    let problem = Problem {
+    let samples_all = samples.clone();
+    let scan_samples_all = samples_scan.clone();
+    let weights_all = region_weights(&ev, &samples, &options.region_weights);
+    let mut problem = Problem {
         ev: &ev,
         scan: ScanData {
             positions,
@@ -795,7 +865,7 @@ fn fit_impl(
             tree,
             samples: samples_scan,
         },
-        sample_weights: region_weights(&ev, &samples, &options.region_weights),
+        sample_weights: weights_all.clone(),
         samples,
         free_bones,
         limits: options.limits.resolve(&emb.bone_names),
@@ -824,6 +894,15 @@ fn fit_impl(
             },
         ));
     }
+    // The trials on every `facing_subsample`-th sample of both sets.
+    let stride = options.facing_subsample.max(1);
+    let thin = |v: &[usize]| v.iter().step_by(stride).copied().collect::<Vec<_>>();
+    let full_samples = std::mem::replace(&mut problem.samples, thin(&samples_all));
+    let full_weights = std::mem::replace(
+        &mut problem.sample_weights,
+        weights_all.iter().step_by(stride).copied().collect(),
+    );
+    let full_scan_samples = std::mem::replace(&mut problem.scan.samples, thin(&scan_samples_all));
     for &facing in options.facings_deg.iter().filter(|_| start.is_none()) {
         let mut state = problem.initial_state(facing)?;
         problem.run_stage(&mut state, &trial)?;
@@ -833,6 +912,10 @@ fn fit_impl(
             best = Some((facing, score, problem.initial_state(facing)?));
         }
     }
+    problem.samples = full_samples;
+    problem.sample_weights = full_weights;
+    problem.scan.samples = full_scan_samples;
+    let problem = problem;
     let Some((facing_deg, _, mut state)) = best else {
         return Err(FitError::Implausible {
             reason: "no facing could be tried".into(),
@@ -858,7 +941,10 @@ fn fit_impl(
     if !rest.is_empty() {
         scales.extend(options.pose_kernel_alternatives.iter().copied());
     }
-    let mut kept: Option<(FitState, Vec<StageReport>, Vec<DVec3>, ResidualStats)> = None;
+    // The rest of the schedule runs once per pose-stage kernel scale from
+    // the first stage's state; the model → scan mean of each result picks
+    // (the full residual statistics are taken for the kept one only).
+    let mut kept: Option<(FitState, Vec<StageReport>, Vec<DVec3>, f64)> = None;
     let mut pose_kernel_scores = Vec::with_capacity(scales.len());
     for &scale in &scales {
         let mut candidate = state.clone();
@@ -876,29 +962,29 @@ fn fit_impl(
         }
         let t_stats = Instant::now();
         let positions = ev.vertices(&ev.pose(&candidate)?);
-        let residuals = residual_stats(
-            &stat_points,
-            &problem.scan.tree,
-            &positions,
-            model.triangles,
-            &rings,
-            options.inlier_threshold,
-        );
+        let score = model_to_scan_mean(&problem.scan.tree, &positions);
         stats_ms += t_stats.elapsed().as_secs_f64() * 1e3;
-        pose_kernel_scores.push((scale, residuals.model_to_scan_mean));
+        pose_kernel_scores.push((scale, score));
         // The lowest score wins; a NaN score never replaces a kept run.
-        if kept
-            .as_ref()
-            .is_none_or(|k| residuals.model_to_scan_mean < k.3.model_to_scan_mean)
-        {
-            kept = Some((candidate, reports, positions, residuals));
+        if kept.as_ref().is_none_or(|k| score < k.3) {
+            kept = Some((candidate, reports, positions, score));
         }
     }
-    let Some((kept_state, reports, scan_positions, residuals)) = kept else {
+    let Some((kept_state, reports, scan_positions, _)) = kept else {
         return Err(FitError::Implausible {
             reason: "no schedule could be run".into(),
         });
     };
+    let t_stats = Instant::now();
+    let residuals = residual_stats(
+        &stat_points,
+        &problem.scan.tree,
+        &scan_positions,
+        model.triangles,
+        &rings,
+        options.inlier_threshold,
+    );
+    stats_ms += t_stats.elapsed().as_secs_f64() * 1e3;
     state = kept_state;
     stages.extend(reports);
     let canonical_state = FitState {

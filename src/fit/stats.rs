@@ -156,6 +156,25 @@ pub fn summary(values: &mut [f64]) -> (f64, f64, f64) {
     (mean, at(0.5), at(0.95))
 }
 
+/// Distance (m) from each model vertex (`positions`) to its nearest scan
+/// point in `scan_tree` (∞ when the tree is empty).
+fn model_to_scan_distances(scan_tree: &KdTree, positions: &[DVec3]) -> Vec<f64> {
+    positions
+        .par_iter()
+        .map(|v| {
+            scan_tree
+                .nearest(v.as_vec3())
+                .map_or(f64::INFINITY, |h| f64::from(h.dist_sq).sqrt())
+        })
+        .collect()
+}
+
+/// [`ResidualStats::model_to_scan_mean`] alone (the same value as
+/// [`residual_stats`] gives, summed in the same order), for comparing fits.
+pub fn model_to_scan_mean(scan_tree: &KdTree, positions: &[DVec3]) -> f64 {
+    summary(&mut model_to_scan_distances(scan_tree, positions)).0
+}
+
 /// The statistics of mesh (`positions`, `triangles`, `rings`) against the
 /// scan points `scan` (a subsample) and the scan kd-tree `scan_tree`.
 pub fn residual_stats(
@@ -169,14 +188,7 @@ pub fn residual_stats(
     let mut s2m = point_mesh_distances(scan, positions, triangles, rings);
     let inliers = s2m.iter().filter(|d| **d <= inlier_threshold).count();
     let (s_mean, s_med, s_p95) = summary(&mut s2m);
-    let mut m2s: Vec<f64> = positions
-        .par_iter()
-        .map(|v| {
-            scan_tree
-                .nearest(v.as_vec3())
-                .map_or(f64::INFINITY, |h| f64::from(h.dist_sq).sqrt())
-        })
-        .collect();
+    let mut m2s = model_to_scan_distances(scan_tree, positions);
     let (m_mean, m_med, m_p95) = summary(&mut m2s);
     ResidualStats {
         scan_points: scan.len(),

@@ -14,6 +14,11 @@
 //!   report.html              the operator's / customer's page (crate::report), self-contained
 //! ```
 //!
+//! `merged.ply` is written on its own thread while the fit runs, and the
+//! preview is rendered on its own thread beside the measurements and the
+//! mesh / GLB files (the preview's distances of every scan point are the
+//! slowest output).
+//!
 //! Every file is written atomically (temporary name, fsync, rename). Units:
 //! metres in the library and in the meshes; millimetres in `fit.json`'s
 //! residuals and in the measurement files. Frames: the booth world (+Y up,
@@ -149,9 +154,10 @@ pub struct Timings {
     pub merge_ms: f64,
     /// The model fit.
     pub fit_ms: f64,
-    /// The measurements.
+    /// The measurements (they run beside the preview).
     pub measure_ms: f64,
-    /// Writing every output file (preview and GLB included).
+    /// Writing every output file (preview and GLB included): the wall time
+    /// from the fit's end to the last file, less `measure_ms`.
     pub outputs_ms: f64,
     /// Everything.
     pub total_ms: f64,
@@ -275,25 +281,40 @@ pub fn replay_session(
     });
     ensure_out(out)?;
     let merged_file = out.join("merged.ply");
-    write_file(
-        &merged_file,
-        &encode_cloud_ply(&merged.cloud, PlyEncoding::BinaryLittleEndian)?,
-    )?;
-    let mut report = run(
-        model,
-        &merged.cloud,
-        out,
-        options,
-        source,
-        Some(merged.report),
-        started,
-        merge_ms,
-        Some(CaptureSummary::from_manifest(
-            session.manifest(),
-            options.shot,
-        )),
-        notes,
-    )?;
+    // merged.ply is encoded and written (fsync included) on its own thread
+    // while the fit runs; its error, if any, is reported first.
+    let (merged_written, report) = std::thread::scope(|scope| {
+        let merged_job = scope.spawn(|| -> Result<(), ReplayError> {
+            write_file(
+                &merged_file,
+                &encode_cloud_ply(&merged.cloud, PlyEncoding::BinaryLittleEndian)?,
+            )
+        });
+        let report = run(
+            model,
+            &merged.cloud,
+            out,
+            options,
+            source,
+            Some(merged.report.clone()),
+            started,
+            merge_ms,
+            Some(CaptureSummary::from_manifest(
+                session.manifest(),
+                options.shot,
+            )),
+            notes,
+        );
+        let merged_written = merged_job.join().unwrap_or_else(|_| {
+            Err(ReplayError::Argument {
+                field: "merged.ply",
+                reason: "the writing thread panicked".into(),
+            })
+        });
+        (merged_written, report)
+    });
+    merged_written?;
+    let mut report = report?;
     report.files.insert(0, merged_file);
     Ok(report)
 }
@@ -408,45 +429,28 @@ fn run(
     let fit = fit_body(&fm, cloud, &fit_options)?;
     let fit_ms = ms(t);
     let t = Instant::now();
-    let measurements = measure_body(&fit.canonical_mesh)?;
-    let measure_ms = ms(t);
-    let t = Instant::now();
     ensure_out(out)?;
-    let mut files = Vec::new();
-    let mut put = |name: &str, bytes: Vec<u8>| -> Result<(), ReplayError> {
-        let path = out.join(name);
-        write_file(&path, &bytes)?;
-        files.push(path);
-        Ok(())
-    };
-    put(
-        "body.ply",
-        encode_mesh_ply(&fit.scan_mesh, PlyEncoding::BinaryLittleEndian)?,
-    )?;
-    put("body.obj", encode_obj(&fit.scan_mesh).into_bytes())?;
-    put(
-        "body_canonical.ply",
-        encode_mesh_ply(&fit.canonical_mesh, PlyEncoding::BinaryLittleEndian)?,
-    )?;
-    put(
-        "body_canonical.obj",
-        encode_obj(&fit.canonical_mesh).into_bytes(),
-    )?;
-    put("measurements.json", measurements_json(&measurements)?)?;
-    let mut csv = Vec::new();
-    measurements
-        .write_csv(&mut csv)
-        .map_err(|source| ReplayError::Io {
-            path: out.join("measurements.csv"),
-            source,
-        })?;
-    put("measurements.csv", csv)?;
-    let glb = out.join("body.glb");
-    write_skinned_glb(&glb, &skinned_canonical(model, &fit.canonical_mesh)?)?;
-    files.push(glb);
+    // The preview (the slowest output: every scan point's distance to the
+    // body) is rendered on its own thread beside the measurements and the
+    // mesh files; `files` keeps the sequential order.
     let preview = out.join("preview.png");
-    let image = render_preview(&fit.scan_mesh, Some(cloud), &options.preview)?;
-    write_preview_png(&preview, &image)?;
+    let (written, preview_written) = std::thread::scope(|scope| {
+        let preview_job = scope.spawn(|| -> Result<(), ReplayError> {
+            let image = render_preview(&fit.scan_mesh, Some(cloud), &options.preview)?;
+            write_preview_png(&preview, &image)?;
+            Ok(())
+        });
+        let written = measure_and_write(model, &fit, out);
+        let preview_written = preview_job.join().unwrap_or_else(|_| {
+            Err(ReplayError::Argument {
+                field: "preview",
+                reason: "the preview thread panicked".into(),
+            })
+        });
+        (written, preview_written)
+    });
+    let (measurements, mut files, measure_ms) = written?;
+    preview_written?;
     files.push(preview);
     let mut warnings = notes.warnings;
     warnings.extend(self::warnings(&fit));
@@ -454,7 +458,7 @@ fn run(
         merge_ms,
         fit_ms,
         measure_ms,
-        outputs_ms: ms(t),
+        outputs_ms: (ms(t) - measure_ms).max(0.0),
         total_ms: 0.0,
     };
     timings.total_ms = ms(started);
@@ -493,6 +497,51 @@ fn run(
         warnings,
         quality: notes.quality,
     })
+}
+
+/// The measurements on the canonical body and the mesh, measurement and GLB
+/// files (in [`run`]'s order); the measurements' time (ms).
+fn measure_and_write(
+    model: &Model,
+    fit: &FitResult,
+    out: &Path,
+) -> Result<(Measurements, Vec<PathBuf>, f64), ReplayError> {
+    let t = Instant::now();
+    let measurements = measure_body(&fit.canonical_mesh)?;
+    let measure_ms = ms(t);
+    let mut files = Vec::new();
+    let mut put = |name: &str, bytes: Vec<u8>| -> Result<(), ReplayError> {
+        let path = out.join(name);
+        write_file(&path, &bytes)?;
+        files.push(path);
+        Ok(())
+    };
+    put(
+        "body.ply",
+        encode_mesh_ply(&fit.scan_mesh, PlyEncoding::BinaryLittleEndian)?,
+    )?;
+    put("body.obj", encode_obj(&fit.scan_mesh).into_bytes())?;
+    put(
+        "body_canonical.ply",
+        encode_mesh_ply(&fit.canonical_mesh, PlyEncoding::BinaryLittleEndian)?,
+    )?;
+    put(
+        "body_canonical.obj",
+        encode_obj(&fit.canonical_mesh).into_bytes(),
+    )?;
+    put("measurements.json", measurements_json(&measurements)?)?;
+    let mut csv = Vec::new();
+    measurements
+        .write_csv(&mut csv)
+        .map_err(|source| ReplayError::Io {
+            path: out.join("measurements.csv"),
+            source,
+        })?;
+    put("measurements.csv", csv)?;
+    let glb = out.join("body.glb");
+    write_skinned_glb(&glb, &skinned_canonical(model, &fit.canonical_mesh)?)?;
+    files.push(glb);
+    Ok((measurements, files, measure_ms))
 }
 
 /// fit.json's `quality` block (the gate's report, `null` for a given cloud)
