@@ -1,23 +1,34 @@
 //! Fit benchmark: `fit_body` on the merged demo session (640×480, six
-//! views) with the default options. Setup (not measured): the joint
-//! regressor, a test model of 80 adults of population seed 3 (local
-//! encoding with carried offsets, exact PCA) and the merge of the demo
-//! session.
+//! views), started from the model's mean pose as the replay does, with the
+//! default options, on two models:
 //!
+//! - `fit/fit_body demo 640x480`: the test model of `tests/fit.rs` (joint
+//!   regressor, rest rotations calibrated on 8 rest bodies of population
+//!   seed 5, 80 adults of population seed 3, local encoding with carried
+//!   offsets, exact PCA of 40 components, their mean pose);
+//! - `fit/fit_body demo 640x480 default model`: the embedded default model
+//!   (`models/default.sbmodel`, what `scanbooth replay` uses).
+//!
+//! Setup (the models, the merge of the demo session) is not measured.
 //! Needs the MakeHuman cache (`fixtures/makehuman/fetch`).
-//! Run with `cargo bench --bench fit`.
+//! Run with `cargo bench --bench fit` (or `--profile test` to reuse the
+//! test build).
 use criterion::{Criterion, criterion_group, criterion_main};
+use glam::Vec3;
 use scanbooth::body::assets::Assets;
-use scanbooth::body::population::PopulationOptions;
+use scanbooth::body::population::{PopulationOptions, generate_population};
 use scanbooth::body::pose::Poser;
 use scanbooth::body::regressor::{FitOptions as RegressorOptions, JointRegressor};
+use scanbooth::body::skeleton::Skeleton;
 use scanbooth::depth::ProcessOptions;
 use scanbooth::fit::{FitModel, FitOptions, fit_body};
+use scanbooth::model::Model;
 use scanbooth::model::encoding::Encoding;
 use scanbooth::model::instance::SkeletonEmbedding;
 use scanbooth::model::local::LocalEncoding;
 use scanbooth::model::pca::{InMemorySource, Pca};
 use scanbooth::register::{MultiviewOptions, merge_shot};
+use scanbooth::replay::fit_model;
 use scanbooth::synth::people::PeopleGenerator;
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -43,21 +54,43 @@ fn bench_fit(c: &mut Criterion) {
     )
     .unwrap();
     let template_skeleton = poser.skeleton(template, template.full_positions()).unwrap();
+    // As tests/fit.rs: rest rotations calibrated on 8 rest bodies of seed 5.
+    let calib_people = generate_population(
+        people.shaper(),
+        &PopulationOptions {
+            seed: 5,
+            ..Default::default()
+        },
+        8,
+    )
+    .unwrap();
+    let calib: Vec<(Vec<Vec3>, Skeleton)> = calib_people
+        .iter()
+        .map(|p| {
+            let full = people.shaper().shape(&p.shape).unwrap();
+            let sk = poser.skeleton(template, &full).unwrap();
+            (template.body_mesh(&full).unwrap().positions, sk)
+        })
+        .collect();
+    let calib_refs: Vec<(&[Vec3], &Skeleton)> =
+        calib.iter().map(|(b, s)| (b.as_slice(), s)).collect();
     let embedding = SkeletonEmbedding::new(
         poser.rig(),
         regressor,
         poser.weights(),
         &template_skeleton,
         &template.base_body_mesh().positions,
-        &[],
+        &calib_refs,
     )
     .unwrap();
     let encoding = LocalEncoding::new(embedding, poser.weights().clone(), None).unwrap();
-    let rows: Vec<Vec<f64>> = (0..80)
-        .map(|i| {
-            let p = people.person(i, None).unwrap();
-            encoding.encode(&p.mesh.positions).unwrap().features
-        })
+    let bodies: Vec<Vec<Vec3>> = (0..80)
+        .map(|i| people.person(i, None).unwrap().mesh.positions)
+        .collect();
+    let mean_pose = encoding.embedding().mean_pose(&bodies).unwrap();
+    let rows: Vec<Vec<f64>> = bodies
+        .iter()
+        .map(|b| encoding.encode(b).unwrap().features)
         .collect();
     let pca = Pca::fit(&mut InMemorySource::from_rows_f64(&rows).unwrap(), 40).unwrap();
     let triangles = template.body_triangles().to_vec();
@@ -66,6 +99,8 @@ fn bench_fit(c: &mut Criterion) {
         pca: &pca,
         triangles: &triangles,
     };
+    let default_model = Model::embedded_default().expect("embedded default model");
+    let default_fit_model = fit_model(default_model).expect("a local-encoding model");
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/sessions/demo");
     let session = scanbooth::io::session::Session::open(&dir).unwrap();
     let rig = session.manifest().rig.clone();
@@ -83,12 +118,29 @@ fn bench_fit(c: &mut Criterion) {
     )
     .unwrap()
     .cloud;
-    let options = FitOptions::default();
+    let options = FitOptions {
+        start_rotations: Some(mean_pose),
+        ..FitOptions::default()
+    };
+    let default_options = FitOptions {
+        start_rotations: default_model.mean_pose(),
+        ..FitOptions::default()
+    };
     let mut group = c.benchmark_group("fit");
     group.sample_size(10);
     group.measurement_time(Duration::from_secs(10));
     group.bench_function("fit_body demo 640x480", |b| {
         b.iter(|| fit_body(black_box(&model), black_box(&cloud), &options).unwrap())
+    });
+    group.bench_function("fit_body demo 640x480 default model", |b| {
+        b.iter(|| {
+            fit_body(
+                black_box(&default_fit_model),
+                black_box(&cloud),
+                &default_options,
+            )
+            .unwrap()
+        })
     });
     group.finish();
 }
