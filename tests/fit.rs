@@ -589,6 +589,23 @@ fn bad_input_errors_name_the_problem() {
     bad.stages[1].kernel_scale = 0.0;
     let e = fit_body(&model, &cloud, &bad).unwrap_err();
     assert!(e.to_string().contains("stages[1].kernel_scale"), "{e}");
+    // The speed options (docs/fit.md "Speed") name theirs too.
+    let mut bad = FitOptions::distal_free();
+    bad.stages[0].sample_stride = 0;
+    let e = fit_body(&model, &cloud, &bad).unwrap_err();
+    assert!(e.to_string().contains("stages[0].sample_stride"), "{e}");
+    let mut bad = FitOptions::distal_free();
+    bad.facing_subsample = 0;
+    let e = fit_body(&model, &cloud, &bad).unwrap_err();
+    assert!(e.to_string().contains("facing_subsample"), "{e}");
+    let mut bad = FitOptions::distal_free();
+    bad.energy_tolerance = f64::NAN;
+    let e = fit_body(&model, &cloud, &bad).unwrap_err();
+    assert!(e.to_string().contains("energy_tolerance"), "{e}");
+    let mut bad = FitOptions::distal_free();
+    bad.energy_patience = 0;
+    let e = fit_body(&model, &cloud, &bad).unwrap_err();
+    assert!(e.to_string().contains("energy_patience"), "{e}");
     // Not a person: a flat sheet of points far from any body.
     let mut rng = ChaCha8Rng::seed_from_u64(9);
     let sheet: Vec<Vec3> = (0..5000)

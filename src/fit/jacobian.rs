@@ -162,8 +162,11 @@ pub struct Evaluator<'a> {
     /// [`FEATURE_CACHE`]): the rigid and pose stages keep β, and an
     /// accepted step's β is posed again at the next iteration (of each of
     /// the concurrent kernel runs).
-    feature_cache: Mutex<Vec<(Vec<f64>, Arc<Vec<f64>>)>>,
+    feature_cache: Mutex<Vec<CachedFeatures>>,
 }
+
+/// A β and its bone-vertex features.
+type CachedFeatures = (Vec<f64>, Arc<Vec<f64>>);
 
 /// β values whose bone-vertex features [`Evaluator`] keeps.
 const FEATURE_CACHE: usize = 4;

@@ -16,9 +16,11 @@
 //! `max_dist[1]` over the first `anneal` iterations, prior weights
 //! geometrically from `prior[0]` to `prior[1]`) and takes one accepted
 //! Levenberg-Marquardt step ([`super::lm`]). A stage ends when, after
-//! annealing, the largest step component is below `step_tolerance`
-//! (converged), when no damping gives a decrease (stalled), or after
-//! `iterations` (max iterations).
+//! annealing, the largest step component is below `step_tolerance` or
+//! `energy_patience` accepted steps in a row each lowered the energy by
+//! less than `energy_tolerance` of it (converged), when no damping gives a
+//! decrease (stalled), or after `iterations` (max iterations). The facing
+//! trials use every `facing_subsample`-th sample of both query sets.
 
 use super::FitModel;
 use super::correspond::{PairOptions, Pairs, ScanData, make_pairs_with};
@@ -376,6 +378,9 @@ fn check_options(o: &FitOptions) -> Result<(), FitError> {
     }
     if o.facing_subsample == 0 {
         return bad("facing_subsample".into(), "≥ 1", "0".into());
+    }
+    if o.energy_patience == 0 {
+        return bad("energy_patience".into(), "≥ 1", "0".into());
     }
     for (name, v) in [
         ("sigma", o.sigma),
