@@ -57,8 +57,8 @@ fn refinement_brings_the_demo_fit_closer_to_the_truth_without_folds() {
         r.iterations,
         r.time_ms
     );
-    // Measured (session 7): 3.65 / 9.07 → 3.23 / 8.36 mm, moved 0.80 mm
-    // on average, 2.7 mm at most.
+    // Measured (session 7): 3.71 / 9.40 → 3.18 / 8.49 mm, moved 0.99 mm
+    // on average, 3.4 mm at most.
     assert!(
         ref_mean < fit_mean - 0.2 && ref_p95 < fit_p95,
         "refined {ref_mean:.2} / {ref_p95:.2} mm vs fit {fit_mean:.2} / {fit_p95:.2} mm"
