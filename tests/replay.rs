@@ -122,13 +122,15 @@ fn replay_of_the_demo_session_writes_every_output_and_fits_the_body() {
         "the issue's bar is 6 / 15 mm: mean {mean:.2}, p95 {p95:.2}"
     );
 
-    // The same cloud through `scanbooth fit` gives the same body.
+    // The same cloud through `scanbooth fit` gives the same body; with
+    // `--refine` also the refined one (docs/fit.md "Refinement").
     let out2 = tmp.path().join("fit");
     let o = bin()
         .arg("fit")
         .arg(out.join("merged.ply"))
         .arg("--out")
         .arg(&out2)
+        .arg("--refine")
         .arg("--json")
         .output()
         .unwrap();
@@ -150,6 +152,25 @@ fn replay_of_the_demo_session_writes_every_output_and_fits_the_body() {
     }
     let (same, _) = per_vertex_mm(&out.join("body.ply"), &out2.join("body.ply"));
     assert!(same < 0.1, "{same} mm");
+    // The refinement: closer to the truth than the fit (measured 3.71 →
+    // 3.18 mm mean), a small move (0.99 mm mean), reported in fit.json.
+    let (refined, _) = per_vertex_mm(
+        &out2.join("body_refined.ply"),
+        &root().join("fixtures/sessions/demo/ground_truth/body.ply"),
+    );
+    let (fitted, _) = per_vertex_mm(
+        &out2.join("body.ply"),
+        &root().join("fixtures/sessions/demo/ground_truth/body.ply"),
+    );
+    assert!(
+        refined < fitted - 0.2,
+        "refined {refined:.2} mm vs fitted {fitted:.2} mm"
+    );
+    let moved = fit2["refinement"]["moved_mean_mm"].as_f64().unwrap();
+    assert!(moved > 0.1 && moved < 2.0, "moved {moved} mm");
+    let canonical = read_ply(&out2.join("body_refined_canonical.ply")).unwrap();
+    assert_eq!(canonical.cloud.positions.len(), 13_380);
+    assert!(fit.get("refinement").is_none(), "replay without --refine");
 }
 
 #[test]

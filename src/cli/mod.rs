@@ -125,6 +125,10 @@ enum Command {
         /// Model file (`default`: the embedded default model).
         #[arg(long, default_value = "default")]
         model: PathBuf,
+        /// Also refine the fitted body non-rigidly (LARAP, the fit as the
+        /// template): body_refined.ply/.obj and body_refined_canonical.ply.
+        #[arg(long)]
+        refine: bool,
         /// Print fit.json on stdout instead of the summary.
         #[arg(long)]
         json: bool,
@@ -140,6 +144,10 @@ enum Command {
         /// Model file (`default`: the embedded default model).
         #[arg(long, default_value = "default")]
         model: PathBuf,
+        /// Also refine the fitted body non-rigidly (LARAP, the fit as the
+        /// template): body_refined.ply/.obj and body_refined_canonical.ply.
+        #[arg(long)]
+        refine: bool,
         /// Print fit.json on stdout instead of the summary.
         #[arg(long)]
         json: bool,
@@ -546,14 +554,16 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
             out,
             shot,
             model,
+            refine,
             json,
-        } => replay::replay(&session, &out, shot, &model, json),
+        } => replay::replay(&session, &out, shot, &model, refine, json),
         Command::Fit {
             cloud,
             out,
             model,
+            refine,
             json,
-        } => replay::fit(&cloud, &out, &model, json),
+        } => replay::fit(&cloud, &out, &model, refine, json),
         Command::Eval {
             what,
             data,

@@ -2,6 +2,7 @@
 //! DIR`: the booth's main job, and the operator summary on the terminal.
 
 use super::CliError;
+use scanbooth::fit::refine::RefineOptions;
 use scanbooth::io::ply::read_ply;
 use scanbooth::replay::{BodyReport, ReplayOptions, fit_to_outputs, replay_session};
 use std::path::Path;
@@ -18,6 +19,7 @@ pub fn replay(
     out: &Path,
     shot: usize,
     model_file: &Path,
+    refine: bool,
     json: bool,
 ) -> Result<ExitCode, CliError> {
     let model = model(model_file)?;
@@ -28,6 +30,7 @@ pub fn replay(
     );
     let options = ReplayOptions {
         shot,
+        refine: refine.then(RefineOptions::default),
         ..ReplayOptions::default()
     };
     let report = replay_session(session, &model, out, &options)?;
@@ -35,19 +38,28 @@ pub fn replay(
 }
 
 /// `scanbooth fit`.
-pub fn fit(cloud: &Path, out: &Path, model_file: &Path, json: bool) -> Result<ExitCode, CliError> {
+pub fn fit(
+    cloud: &Path,
+    out: &Path,
+    model_file: &Path,
+    refine: bool,
+    json: bool,
+) -> Result<ExitCode, CliError> {
     let model = model(model_file)?;
     let data = read_ply(cloud)?;
     let source = serde_json::json!({ "cloud": cloud.display().to_string() });
-    let report = fit_to_outputs(&model, &data.cloud, out, &ReplayOptions::default(), source)
-        .map_err(|e| {
-            // Name the cloud: the fit's own errors speak of `scan.normals`.
-            let e = CliError::from(e);
-            CliError {
-                error: e.error.context(cloud.display().to_string()),
-                class: e.class,
-            }
-        })?;
+    let options = ReplayOptions {
+        refine: refine.then(RefineOptions::default),
+        ..ReplayOptions::default()
+    };
+    let report = fit_to_outputs(&model, &data.cloud, out, &options, source).map_err(|e| {
+        // Name the cloud: the fit's own errors speak of `scan.normals`.
+        let e = CliError::from(e);
+        CliError {
+            error: e.error.context(cloud.display().to_string()),
+            class: e.class,
+        }
+    })?;
     finish(&report, out, json)
 }
 
@@ -82,9 +94,22 @@ pub(super) fn print_summary(report: &BodyReport, out: &Path) {
         report.fit.facing_deg,
         report.fit.termination
     );
+    if let Some(r) = &report.refined {
+        println!(
+            "refined: surface moved {:.1} mm on average (at most {:.1} mm), {} iterations → body_refined.ply (measurements stay on the fit)",
+            r.moved_mean * 1e3,
+            r.moved_max * 1e3,
+            r.iterations
+        );
+    }
     let t = &report.timings;
+    let refine_time = if report.refined.is_some() {
+        format!(", refine {:.0} ms", t.refine_ms)
+    } else {
+        String::new()
+    };
     println!(
-        "time: merge {:.0} ms, fit {:.0} ms, measurements {:.0} ms, outputs {:.0} ms, total {:.0} ms",
+        "time: merge {:.0} ms, fit {:.0} ms{refine_time}, measurements {:.0} ms, outputs {:.0} ms, total {:.0} ms",
         t.merge_ms, t.fit_ms, t.measure_ms, t.outputs_ms, t.total_ms
     );
     print_quality(report);

@@ -11,6 +11,8 @@
 //!   fit.json                 coefficients β (σ), pose, residuals (mm), stages, timings, versions
 //!   measurements.json/.csv   the measurement set (mm), docs/measurements.md
 //!   preview.png              front / side / back of the fit, scan points coloured by distance
+//!   body_refined.ply/.obj    with `--refine`: the fit refined by LARAP (scan pose, world m)
+//!   body_refined_canonical.ply  … and in the canonical pose (unprojected features)
 //!   report.html              the operator's / customer's page (crate::report), self-contained
 //! ```
 //!
@@ -32,6 +34,7 @@ use serde_json::{Value, json};
 
 use crate::depth::ProcessOptions;
 use crate::error::{Classify, ErrorClass, classify_io};
+use crate::fit::refine::{RefineError, RefineOptions, Refined, refine};
 use crate::fit::{FitError, FitModel, FitOptions, FitResult, fit_body};
 use crate::geom::{PointCloud, TriMesh};
 use crate::io::atomic::{create_private_dir, write_atomic};
@@ -65,6 +68,9 @@ pub enum ReplayError {
     /// The fit failed.
     #[error(transparent)]
     Fit(#[from] FitError),
+    /// The optional refinement failed.
+    #[error(transparent)]
+    Refine(#[from] RefineError),
     /// The skeleton of the fitted body could not be embedded.
     #[error(transparent)]
     Encoding(#[from] EncodingError),
@@ -109,6 +115,7 @@ impl Classify for ReplayError {
             ReplayError::Merge(e) => e.class(),
             ReplayError::Model(e) => e.class(),
             ReplayError::Fit(e) => e.class(),
+            ReplayError::Refine(e) => e.class(),
             ReplayError::Encoding(e) => e.class(),
             ReplayError::Measure(e) => e.class(),
             ReplayError::Gltf(e) => e.class(),
@@ -145,6 +152,11 @@ pub struct ReplayOptions {
     pub preview: PreviewOptions,
     /// The capture quality gate's thresholds (replay only).
     pub quality: QualityOptions,
+    /// The optional non-rigid refinement after the fit (`--refine`,
+    /// [`crate::fit::refine`]): `Some` writes `body_refined.ply` / `.obj`
+    /// and `body_refined_canonical.ply` beside the fitted body; the
+    /// measurements stay on the model fit (docs/fit.md "Refinement").
+    pub refine: Option<RefineOptions>,
 }
 
 /// Wall-clock time of each stage (ms).
@@ -154,6 +166,8 @@ pub struct Timings {
     pub merge_ms: f64,
     /// The model fit.
     pub fit_ms: f64,
+    /// The optional refinement (0 without `--refine`).
+    pub refine_ms: f64,
     /// The measurements (they run beside the preview).
     pub measure_ms: f64,
     /// Writing every output file (preview and GLB included): the wall time
@@ -168,6 +182,8 @@ pub struct Timings {
 pub struct BodyReport {
     /// The fit (meshes, β, pose, residuals, stages).
     pub fit: FitResult,
+    /// The refined body (`ReplayOptions::refine`).
+    pub refined: Option<Refined>,
     /// The measurements on the canonical body.
     pub measurements: Measurements,
     /// The merge report (replay only).
@@ -429,6 +445,12 @@ fn run(
     let fit = fit_body(&fm, cloud, &fit_options)?;
     let fit_ms = ms(t);
     let t = Instant::now();
+    let refined = match &options.refine {
+        Some(o) => Some(refine(&fm, &fit.scan_mesh, cloud, o)?),
+        None => None,
+    };
+    let refine_ms = if refined.is_some() { ms(t) } else { 0.0 };
+    let t = Instant::now();
     ensure_out(out)?;
     // The preview (the slowest output: every scan point's distance to the
     // body) is rendered on its own thread beside the measurements and the
@@ -452,17 +474,48 @@ fn run(
     let (measurements, mut files, measure_ms) = written?;
     preview_written?;
     files.push(preview);
+    if let Some(r) = &refined {
+        for (name, bytes) in [
+            (
+                "body_refined.ply",
+                encode_mesh_ply(&r.scan_mesh, PlyEncoding::BinaryLittleEndian)?,
+            ),
+            ("body_refined.obj", encode_obj(&r.scan_mesh).into_bytes()),
+            (
+                "body_refined_canonical.ply",
+                encode_mesh_ply(&r.canonical_mesh, PlyEncoding::BinaryLittleEndian)?,
+            ),
+        ] {
+            let path = out.join(name);
+            write_file(&path, &bytes)?;
+            files.push(path);
+        }
+    }
     let mut warnings = notes.warnings;
     warnings.extend(self::warnings(&fit));
     let mut timings = Timings {
         merge_ms,
         fit_ms,
+        refine_ms,
         measure_ms,
         outputs_ms: (ms(t) - measure_ms).max(0.0),
         total_ms: 0.0,
     };
     timings.total_ms = ms(started);
     let mut fit_json = fit_json(model, &fit, &source, &timings, &warnings);
+    if let (Value::Object(map), Some(r)) = (&mut fit_json, &refined) {
+        map.insert(
+            "refinement".into(),
+            json!({
+                "method": "LARAP with the fitted body as the template (docs/fit.md, Refinement)",
+                "moved_mean_mm": r.moved_mean * 1e3,
+                "moved_max_mm": r.moved_max * 1e3,
+                "iterations": r.iterations,
+                "termination": r.termination,
+                "time_ms": r.time_ms,
+            }),
+        );
+    }
     add_capture_notes(
         &mut fit_json,
         notes.quality.as_ref(),
@@ -490,6 +543,7 @@ fn run(
     files.push(write_report(out, &preview, &options.preview, report)?);
     Ok(BodyReport {
         fit,
+        refined,
         measurements,
         merge,
         files,
