@@ -16,7 +16,7 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use glam::Vec3;
 use scanbooth::body::assets::Assets;
-use scanbooth::body::population::{PopulationOptions, generate_population};
+use scanbooth::body::population::PopulationOptions;
 use scanbooth::body::pose::Poser;
 use scanbooth::body::regressor::{FitOptions as RegressorOptions, JointRegressor};
 use scanbooth::body::skeleton::Skeleton;
@@ -55,23 +55,7 @@ fn bench_fit(c: &mut Criterion) {
     .unwrap();
     let template_skeleton = poser.skeleton(template, template.full_positions()).unwrap();
     // As tests/fit.rs: rest rotations calibrated on 8 rest bodies of seed 5.
-    let calib_people = generate_population(
-        people.shaper(),
-        &PopulationOptions {
-            seed: 5,
-            ..Default::default()
-        },
-        8,
-    )
-    .unwrap();
-    let calib: Vec<(Vec<Vec3>, Skeleton)> = calib_people
-        .iter()
-        .map(|p| {
-            let full = people.shaper().shape(&p.shape).unwrap();
-            let sk = poser.skeleton(template, &full).unwrap();
-            (template.body_mesh(&full).unwrap().positions, sk)
-        })
-        .collect();
+    let calib = poser.rest_bodies(people.shaper(), 5, 8).unwrap();
     let calib_refs: Vec<(&[Vec3], &Skeleton)> =
         calib.iter().map(|(b, s)| (b.as_slice(), s)).collect();
     let embedding = SkeletonEmbedding::new(

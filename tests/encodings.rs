@@ -68,22 +68,7 @@ fn world() -> &'static World {
             t1.elapsed().as_secs_f64()
         );
         // Roll calibration on 8 rest bodies of the training population.
-        let calib: Vec<(Vec<Vec3>, Skeleton)> = generate_population(
-            people.shaper(),
-            &PopulationOptions {
-                seed: 5,
-                ..Default::default()
-            },
-            8,
-        )
-        .unwrap()
-        .iter()
-        .map(|p| {
-            let full = people.shaper().shape(&p.shape).unwrap();
-            let sk = poser.skeleton(template, &full).unwrap();
-            (template.body_mesh(&full).unwrap().positions, sk)
-        })
-        .collect();
+        let calib = poser.rest_bodies(people.shaper(), 5, 8).unwrap();
         let calib_refs: Vec<(&[Vec3], &Skeleton)> =
             calib.iter().map(|(b, s)| (b.as_slice(), s)).collect();
         let embedding = SkeletonEmbedding::new(

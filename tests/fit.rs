@@ -17,7 +17,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use scanbooth::body::assets::Assets;
-use scanbooth::body::population::{PopulationOptions, generate_population};
+use scanbooth::body::population::PopulationOptions;
 use scanbooth::body::pose::{PoseVariation, Poser};
 use scanbooth::body::regressor::{FitOptions as RegressorOptions, JointRegressor};
 use scanbooth::body::skeleton::Skeleton;
@@ -99,23 +99,7 @@ fn world() -> &'static World {
         eprintln!("joint regressor in {:.1} s", t0.elapsed().as_secs_f64());
         // Roll offsets and canonical rest rotations calibrated on 8 rest
         // bodies of population seed 5, as `ModelEncoder::from_assets`.
-        let calib_people = generate_population(
-            training.shaper(),
-            &PopulationOptions {
-                seed: 5,
-                ..Default::default()
-            },
-            8,
-        )
-        .unwrap();
-        let calib: Vec<(Vec<Vec3>, Skeleton)> = calib_people
-            .iter()
-            .map(|p| {
-                let full = training.shaper().shape(&p.shape).unwrap();
-                let sk = poser.skeleton(template, &full).unwrap();
-                (template.body_mesh(&full).unwrap().positions, sk)
-            })
-            .collect();
+        let calib = poser.rest_bodies(training.shaper(), 5, 8).unwrap();
         let calib_refs: Vec<(&[Vec3], &Skeleton)> =
             calib.iter().map(|(b, s)| (b.as_slice(), s)).collect();
         let embedding = SkeletonEmbedding::new(

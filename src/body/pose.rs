@@ -403,6 +403,36 @@ impl Poser {
         &self.weights
     }
 
+    /// Rest bodies to calibrate a skeleton embedding with
+    /// ([`crate::model::instance::SkeletonEmbedding::new`]): persons
+    /// `0..count` of the population of `seed` (default options), shaped in
+    /// the rest pose, each as its body vertices (m) and this rig's skeleton
+    /// of the shaped mesh.
+    pub fn rest_bodies(
+        &self,
+        shaper: &super::shape::Shaper,
+        seed: u64,
+        count: usize,
+    ) -> Result<Vec<(Vec<glam::Vec3>, Skeleton)>, PoseError> {
+        let template = shaper.template();
+        let people = super::population::generate_population(
+            shaper,
+            &super::population::PopulationOptions {
+                seed,
+                ..Default::default()
+            },
+            count,
+        )?;
+        people
+            .iter()
+            .map(|p| {
+                let full = shaper.shape(&p.shape)?;
+                let skeleton = self.skeleton(template, &full)?;
+                Ok((template.body_mesh(&full)?.positions, skeleton))
+            })
+            .collect()
+    }
+
     /// The skeleton of a shaped full mesh (joints from the rig's strategies).
     pub fn skeleton(
         &self,

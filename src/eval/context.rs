@@ -15,7 +15,7 @@
 
 use super::{EvalError, Progress};
 use crate::body::assets::Assets;
-use crate::body::population::{PopulationOptions, generate_population};
+use crate::body::population::PopulationOptions;
 use crate::body::pose::Poser;
 use crate::body::regressor::{FitOptions, JointRegressor};
 use crate::body::skeleton::Skeleton;
@@ -132,20 +132,11 @@ impl EvalContext {
             "eval: joint regressor fitted ({:.1} s)",
             t0.elapsed().as_secs_f64()
         ));
-        let calib_people = generate_population(
+        let calib = poser.rest_bodies(
             people.shaper(),
-            &PopulationOptions {
-                seed: ROLL_CALIBRATION_SEED,
-                ..Default::default()
-            },
+            ROLL_CALIBRATION_SEED,
             ROLL_CALIBRATION_BODIES,
         )?;
-        let mut calib: Vec<(Vec<Vec3>, Skeleton)> = Vec::new();
-        for p in &calib_people {
-            let full = people.shaper().shape(&p.shape)?;
-            let sk = poser.skeleton(template, &full)?;
-            calib.push((template.body_mesh(&full)?.positions, sk));
-        }
         let calib_refs: Vec<(&[Vec3], &Skeleton)> =
             calib.iter().map(|(b, s)| (b.as_slice(), s)).collect();
         let embedding = SkeletonEmbedding::new(

@@ -27,7 +27,6 @@ use super::pca::{InMemorySource, Pca, PcaError, PcaMethod};
 use super::scape::{ScapeEncoder, ScapeError, centroid, triangle_parts};
 use super::vertex::VertexEncoding;
 use crate::body::assets::{Assets, BodyError};
-use crate::body::population::{PopulationOptions, generate_population};
 use crate::body::pose::{PoseError, Poser};
 use crate::body::regressor::{FitOptions, JointRegressor};
 use crate::body::shape::Shaper;
@@ -205,20 +204,7 @@ impl ModelEncoder {
             Some(poser.weights()),
             &FitOptions::default(),
         )?;
-        let people = generate_population(
-            &shaper,
-            &PopulationOptions {
-                seed: 5,
-                ..Default::default()
-            },
-            8,
-        )?;
-        let mut calib: Vec<(Vec<Vec3>, Skeleton)> = Vec::with_capacity(people.len());
-        for p in &people {
-            let full = shaper.shape(&p.shape)?;
-            let sk = poser.skeleton(template, &full)?;
-            calib.push((template.body_mesh(&full)?.positions, sk));
-        }
+        let calib = poser.rest_bodies(&shaper, 5, 8)?;
         let refs: Vec<(&[Vec3], &Skeleton)> =
             calib.iter().map(|(b, s)| (b.as_slice(), s)).collect();
         let embedding = SkeletonEmbedding::new(
