@@ -510,7 +510,7 @@ pub fn shape_prior_scale(n: usize, n_ref: f64) -> f64 {
 }
 
 /// Every `stride`-th entry of `v` (borrowed for stride 1).
-fn thin_samples(v: &[usize], stride: usize) -> Cow<'_, [usize]> {
+fn thin_samples<T: Copy>(v: &[T], stride: usize) -> Cow<'_, [T]> {
     if stride <= 1 {
         Cow::Borrowed(v)
     } else {
@@ -585,17 +585,7 @@ impl Problem<'_, '_> {
         let stride = stage.sample_stride.max(1);
         let samples = thin_samples(&self.samples, stride);
         let scan_samples = thin_samples(&self.scan.samples, stride);
-        let sample_weights: Cow<'_, [f64]> = if stride == 1 {
-            Cow::Borrowed(&self.sample_weights)
-        } else {
-            Cow::Owned(
-                self.sample_weights
-                    .iter()
-                    .step_by(stride)
-                    .copied()
-                    .collect(),
-            )
-        };
+        let sample_weights = thin_samples(&self.sample_weights, stride);
         while it < stage.iterations {
             let t = if stage.anneal <= 1 {
                 1.0
@@ -907,9 +897,6 @@ fn fit_impl(
     } else {
         strided(ev.vertex_count(), options.model_samples)
     };
-    let samples_all = samples.clone();
-    let scan_samples_all = samples_scan.clone();
-    let weights_all = region_weights(&ev, &samples, &options.region_weights);
     let mut problem = Problem {
         ev: &ev,
         scan: ScanData {
@@ -918,7 +905,7 @@ fn fit_impl(
             tree,
             samples: samples_scan,
         },
-        sample_weights: weights_all.clone(),
+        sample_weights: region_weights(&ev, &samples, &options.region_weights),
         samples,
         free_bones,
         limits: options.limits.resolve(&emb.bone_names),
@@ -949,13 +936,14 @@ fn fit_impl(
     }
     // The trials on every `facing_subsample`-th sample of both sets.
     let stride = options.facing_subsample.max(1);
-    let thin = |v: &[usize]| v.iter().step_by(stride).copied().collect::<Vec<_>>();
-    let full_samples = std::mem::replace(&mut problem.samples, thin(&samples_all));
-    let full_weights = std::mem::replace(
-        &mut problem.sample_weights,
-        weights_all.iter().step_by(stride).copied().collect(),
+    let thinned = (
+        thin_samples(&problem.samples, stride).into_owned(),
+        thin_samples(&problem.sample_weights, stride).into_owned(),
+        thin_samples(&problem.scan.samples, stride).into_owned(),
     );
-    let full_scan_samples = std::mem::replace(&mut problem.scan.samples, thin(&scan_samples_all));
+    let full_samples = std::mem::replace(&mut problem.samples, thinned.0);
+    let full_weights = std::mem::replace(&mut problem.sample_weights, thinned.1);
+    let full_scan_samples = std::mem::replace(&mut problem.scan.samples, thinned.2);
     for &facing in options.facings_deg.iter().filter(|_| start.is_none()) {
         let mut state = problem.initial_state(facing)?;
         problem.run_stage(&mut state, &trial)?;
