@@ -21,6 +21,11 @@
 //! less than `energy_tolerance` of it (converged), when no damping gives a
 //! decrease (stalled), or after `iterations` (max iterations). The facing
 //! trials use every `facing_subsample`-th sample of both query sets.
+//!
+//! **Concurrency.** The facing trials, and the pose-kernel runs
+//! ([`FitOptions::pose_kernel_alternatives`]), are independent and run
+//! concurrently; their results are compared in option order, so the fit
+//! does not depend on the scheduling.
 
 use super::FitModel;
 use super::correspond::{PairOptions, Pairs, ScanData, make_pairs_with};
@@ -33,6 +38,7 @@ use crate::geom::{KdTree, PointCloud, TriMesh};
 use crate::model::instance::InstancePose;
 use crate::register::Kernel;
 use glam::{DQuat, DVec3, Vec3};
+use rayon::prelude::*;
 use serde::Serialize;
 use std::borrow::Cow;
 use std::time::Instant;
@@ -944,10 +950,24 @@ fn fit_impl(
     let full_samples = std::mem::replace(&mut problem.samples, thinned.0);
     let full_weights = std::mem::replace(&mut problem.sample_weights, thinned.1);
     let full_scan_samples = std::mem::replace(&mut problem.scan.samples, thinned.2);
-    for &facing in options.facings_deg.iter().filter(|_| start.is_none()) {
-        let mut state = problem.initial_state(facing)?;
-        problem.run_stage(&mut state, &trial)?;
-        let score = problem.facing_score(&state)?;
+    // The trials are independent: run concurrently (the inner loops of one
+    // trial are too small to fill two cores), then kept in facing order so
+    // the choice does not depend on the scheduling.
+    let trials: Vec<Result<(f64, f64), FitError>> = if start.is_none() {
+        options
+            .facings_deg
+            .par_iter()
+            .map(|&facing| {
+                let mut state = problem.initial_state(facing)?;
+                problem.run_stage(&mut state, &trial)?;
+                Ok((facing, problem.facing_score(&state)?))
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    for t in trials {
+        let (facing, score) = t?;
         facing_scores.push((facing, score));
         if best.as_ref().is_none_or(|b| score < b.1) {
             best = Some((facing, score, problem.initial_state(facing)?));
@@ -988,33 +1008,45 @@ fn fit_impl(
     // The rest of the schedule runs once per pose-stage kernel scale from
     // the first stage's state; the model → scan mean of each result picks
     // (the full residual statistics are taken for the kept one only).
+    // The runs are independent: they run concurrently (on the booth's two
+    // cores the fit's inner loops alone keep about 1.5 busy), then are
+    // compared in scale order, so the choice does not depend on scheduling.
+    type Run = (FitState, Vec<StageReport>, Vec<DVec3>, f64, f64);
+    let runs: Vec<Result<Run, FitError>> = scales
+        .par_iter()
+        .map(|&scale| {
+            let mut candidate = state.clone();
+            let mut reports = Vec::with_capacity(rest.len());
+            for (k, stage) in rest.iter().enumerate() {
+                let mut stage = if k == 0 {
+                    Cow::Owned(StageOptions {
+                        kernel_scale: scale,
+                        ..stage.clone()
+                    })
+                } else {
+                    Cow::Borrowed(stage)
+                };
+                if shape_scale != 1.0 {
+                    for p in &mut stage.to_mut().prior {
+                        p.shape *= shape_scale;
+                    }
+                }
+                let mut report = problem.run_stage(&mut candidate, &stage)?;
+                report.shape_prior_scale = shape_scale;
+                reports.push(report);
+            }
+            let t_stats = Instant::now();
+            let positions = ev.vertices(&ev.pose(&candidate)?);
+            let score = model_to_scan_mean(&problem.scan.tree, &positions);
+            let ms = t_stats.elapsed().as_secs_f64() * 1e3;
+            Ok((candidate, reports, positions, score, ms))
+        })
+        .collect();
     let mut kept: Option<(FitState, Vec<StageReport>, Vec<DVec3>, f64)> = None;
     let mut pose_kernel_scores = Vec::with_capacity(scales.len());
-    for &scale in &scales {
-        let mut candidate = state.clone();
-        let mut reports = Vec::with_capacity(rest.len());
-        for (k, stage) in rest.iter().enumerate() {
-            let mut stage = if k == 0 {
-                Cow::Owned(StageOptions {
-                    kernel_scale: scale,
-                    ..stage.clone()
-                })
-            } else {
-                Cow::Borrowed(stage)
-            };
-            if shape_scale != 1.0 {
-                for p in &mut stage.to_mut().prior {
-                    p.shape *= shape_scale;
-                }
-            }
-            let mut report = problem.run_stage(&mut candidate, &stage)?;
-            report.shape_prior_scale = shape_scale;
-            reports.push(report);
-        }
-        let t_stats = Instant::now();
-        let positions = ev.vertices(&ev.pose(&candidate)?);
-        let score = model_to_scan_mean(&problem.scan.tree, &positions);
-        stats_ms += t_stats.elapsed().as_secs_f64() * 1e3;
+    for (&scale, run) in scales.iter().zip(runs) {
+        let (candidate, reports, positions, score, ms) = run?;
+        stats_ms += ms;
         pose_kernel_scores.push((scale, score));
         // The lowest score wins; a NaN score never replaces a kept run.
         if kept.as_ref().is_none_or(|k| score < k.3) {
