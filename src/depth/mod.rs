@@ -27,7 +27,7 @@ pub use filters::{
     retain_cloud, retain_view,
 };
 pub use floor::{FloorFit, FloorOptions, Plane, find_floor, remove_floor, remove_plane_band};
-pub use normals::estimate_grid_normals;
+pub use normals::{DEFAULT_NORMAL_REACH_PX, estimate_grid_normals, estimate_grid_normals_within};
 pub use process::{ProcessOptions, ProcessStats, ProcessedView, process_view};
 pub use voxel::{VoxelGrid, VoxelKey};
 

@@ -5,7 +5,7 @@
 //! range ([`super::backproject()`]) → flying-pixel removal
 //! ([`super::filters::remove_flying_pixels`]) → optional silhouette trim
 //! ([`super::filters::near_silhouette`]) → grid normals
-//! ([`super::normals::estimate_grid_normals`]) → world frame
+//! ([`super::normals::estimate_grid_normals_within`]) → world frame
 //! (`camera_to_world`) → floor search ([`super::floor::find_floor`], on the
 //! whole view: inside the volume a high camera sees too little floor) →
 //! booth-volume crop ([`super::filters::crop_to_volume`]) → removal of the
@@ -18,7 +18,7 @@ use super::filters::{
     DEFAULT_MAX_RELATIVE_JUMP, crop_to_volume, near_silhouette, remove_flying_pixels, retain_view,
 };
 use super::floor::{FloorFit, FloorOptions, find_floor, remove_plane_band};
-use super::normals::estimate_grid_normals;
+use super::normals::{DEFAULT_NORMAL_REACH_PX, estimate_grid_normals_within};
 use super::voxel::VoxelGrid;
 use super::{DepthError, backproject};
 use crate::calib::{BoothVolume, Camera, Floor};
@@ -42,6 +42,12 @@ pub struct ProcessOptions {
     /// Drop points within this many pixels of their silhouette in their
     /// own image ([`super::filters::near_silhouette`]; default 0: none).
     pub silhouette_trim_px: u32,
+    /// How far (pixels) the grid normals look along a row or column for a
+    /// neighbour across holes ([`super::normals::estimate_grid_normals_within`],
+    /// whose depth test uses `max_relative_jump`); default
+    /// [`DEFAULT_NORMAL_REACH_PX`] = 1, the 4-neighbours only: 2-3 px made
+    /// the merge worse (docs/registration.md).
+    pub normal_reach_px: u32,
 }
 
 impl Default for ProcessOptions {
@@ -53,6 +59,7 @@ impl Default for ProcessOptions {
             crop_to_volume: true,
             seed: 0,
             silhouette_trim_px: 0,
+            normal_reach_px: DEFAULT_NORMAL_REACH_PX,
         }
     }
 }
@@ -163,7 +170,11 @@ pub fn process_view(
         let keep: Vec<bool> = edge.iter().map(|e| !e).collect();
         stats.silhouette = retain_view(&mut view, &keep);
     }
-    stats.no_normal = estimate_grid_normals(&mut view);
+    stats.no_normal = estimate_grid_normals_within(
+        &mut view,
+        options.normal_reach_px,
+        options.max_relative_jump,
+    );
     let mut cloud = view.to_world_for(camera)?;
     // The floor is searched before the volume crop: a high camera sees
     // little floor inside the booth volume (a strip behind the customer,
