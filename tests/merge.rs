@@ -98,6 +98,26 @@ fn pose_errors(corrected: &[RigidTransform], truth: &Rig, fixed_index: usize) ->
         .collect()
 }
 
+/// Prints per camera the corrected centre minus the true one (mm) in the
+/// true camera's frame (x right, y down, z along the view), after aligning
+/// by the fixed camera.
+fn print_offsets(corrected: &[RigidTransform], truth: &Rig, fixed_index: usize) {
+    let true_poses: Vec<RigidTransform> = truth
+        .cameras
+        .iter()
+        .map(|c| c.camera_to_world().unwrap())
+        .collect();
+    let align = true_poses[fixed_index].compose(&corrected[fixed_index].inverse());
+    for (k, (c, t)) in corrected.iter().zip(&true_poses).enumerate() {
+        let d = align.compose(c).translation - t.translation;
+        let local = t.rotation.transpose() * d * 1e3;
+        eprintln!(
+            "  camera {k}: centre offset in its frame {:+.2} {:+.2} {:+.2} mm",
+            local.x, local.y, local.z
+        );
+    }
+}
+
 fn worst(errors: &[(f64, f64)]) -> (f64, f64) {
     errors
         .iter()
@@ -111,9 +131,22 @@ fn views(rig: &Rig, images: &[DepthImage], process: &ProcessOptions) -> Vec<View
         .map(|(cam, image)| View {
             camera: cam.id,
             camera_to_world: cam.camera_to_world().unwrap(),
-            points_world: process_view(image, cam, &rig.volume, &rig.floor, process)
-                .unwrap()
-                .points_world,
+            points_world: {
+                let pv = process_view(image, cam, &rig.volume, &rig.floor, process).unwrap();
+                if std::env::var("MERGE_STATS").is_ok() {
+                    eprintln!("STATS cam {}: {:?}", cam.id, pv.stats);
+                }
+                let mut cloud = pv.points_world;
+                if let Ok(size) = std::env::var("MERGE_CAMVOXEL") {
+                    // Voxels in the camera frame (process.voxel_size 0).
+                    let pose = cam.camera_to_world().unwrap();
+                    cloud.transform(&pose.inverse());
+                    let grid = scanbooth::depth::VoxelGrid::new(size.parse().unwrap()).unwrap();
+                    cloud = grid.downsample(&cloud);
+                    cloud.transform(&pose);
+                }
+                cloud
+            },
             noise: Some(scanbooth::register::gicp::DepthNoise::of_camera(cam)),
         })
         .collect()
@@ -275,7 +308,11 @@ fn outliers_and_missing_pixels_stay_within_the_bound() {
     // Guard: measured 0.121° and 2.67 mm with the outlier removal (was
     // 0.160° / 5.37 mm without it, 0.27° / 10.4 mm before the denoised
     // surface); the issue asks for the 640×480 bar (0.2°, 2 mm) here too:
-    // the rotation meets it, the camera centre misses it by 0.7 mm.
+    // the rotation meets it, the camera centre misses it by 0.7 mm. Other
+    // seeds (perturbation:corruption 13:24, 23:25, 31:32) give 3.07, 4.02
+    // and 4.58 mm, and the same perturbation without any corruption
+    // 3.28 mm: this guard holds for these seeds only (docs/registration.md,
+    // "Grid normals across holes").
     assert!(deg < 0.2 && mm < 3.2, "{deg}° {mm} mm");
 }
 
@@ -530,20 +567,42 @@ fn explore_options() -> MultiviewOptions {
 /// Run with `cargo test --test merge explore -- --ignored --nocapture`
 /// (`MERGE_OPTIONS='{"symmetric": false}'`, `MERGE_TRIM=2`, `MERGE_CASES=demo0,truth0,demo3,outliers,lowres`):
 /// the worst camera of each case with the given options. Prints only;
-/// the figures are asserted by the tests above.
+/// the figures are asserted by the tests above. Cases `outliers`,
+/// `missing_only`, `outliers_only`, `clean` (neither corruption) and
+/// `trueproc` (clean, each view processed with its TRUE pose and then placed
+/// by the perturbed one) take seeds as `outliers:P:C`: perturbation seed P
+/// and corruption seed C (default 13 and 14, the test's). Process knobs:
+/// `MERGE_REACH` (grid-normal reach, px), `MERGE_VOXEL` (voxel side, m),
+/// `MERGE_NOCROP=1` (no booth-volume crop), `MERGE_CAMVOXEL=0.005` (voxels
+/// in each camera's frame; set `MERGE_VOXEL=0` with it), `MERGE_TRUEPROC=1`
+/// (the corrupted cases processed with the true poses, as `trueproc`),
+/// `MERGE_STATS=1` (print each view's `ProcessStats`).
 #[test]
 #[ignore]
 fn explore() {
     let options = explore_options();
     let process = ProcessOptions {
         silhouette_trim_px: std::env::var("MERGE_TRIM").map_or(0, |v| v.parse().unwrap()),
+        normal_reach_px: std::env::var("MERGE_REACH")
+            .map_or(scanbooth::depth::DEFAULT_NORMAL_REACH_PX, |v| {
+                v.parse().unwrap()
+            }),
+        crop_to_volume: std::env::var("MERGE_NOCROP").is_err(),
+        floor: std::env::var("MERGE_KEEPFLOOR").is_err(),
+        voxel_size: std::env::var("MERGE_VOXEL").map_or(0.005, |v| v.parse().unwrap()),
         ..Default::default()
     };
     let cases =
         std::env::var("MERGE_CASES").unwrap_or_else(|_| "demo0,truth0,demo3,outliers".into());
     let (demo, truth) = session("demo");
-    for case in cases.split(',') {
+    for spec in cases.split(',') {
         let t0 = std::time::Instant::now();
+        // `outliers:P:C` etc.: perturbation seed P and corruption seed C
+        // (default 13 and 14, as the test).
+        let mut parts = spec.split(':');
+        let case = parts.next().unwrap_or_default();
+        let perturb_seed: u64 = parts.next().map_or(13, |s| s.parse().unwrap());
+        let corrupt_seed: u64 = parts.next().map_or(14, |s| s.parse().unwrap());
         let (deg, mm) = match case {
             "demo0" | "truth0" | "demo3" => {
                 let imgs = images(&demo, &truth);
@@ -562,6 +621,22 @@ fn explore() {
                     .collect();
                 worst(&pose_errors(&poses, &truth, fixed as usize))
             }
+            "trueproc" => {
+                // Diagnosis: each view processed with the TRUE pose (crop and
+                // floor band in the true frame), then placed by the perturbed
+                // one, so the point sets do not depend on the perturbation.
+                let imgs = images(&demo, &truth);
+                let recorded = perturb(&truth, perturb_seed, 3.0, 0.03);
+                let mut vs = views(&truth, &imgs, &process);
+                for (v, cam) in vs.iter_mut().zip(&recorded.cameras) {
+                    let pose = cam.camera_to_world().unwrap();
+                    let m = pose.compose(&v.camera_to_world.inverse());
+                    v.points_world.transform(&m);
+                    v.camera_to_world = pose;
+                }
+                let result = refine_views(&vs, 0, &options).unwrap();
+                worst(&pose_errors(&result.camera_to_world, &truth, 0))
+            }
             "lowres" => {
                 let (low, low_truth) = session("lowres-320");
                 let imgs = images(&low, &low_truth);
@@ -575,19 +650,36 @@ fn explore() {
                     .collect();
                 worst(&pose_errors(&poses, &low_truth, 0))
             }
-            "outliers" | "missing_only" | "outliers_only" => {
+            "outliers" | "missing_only" | "outliers_only" | "clean" => {
                 let mut imgs = images(&demo, &truth);
-                let recorded = perturb(&truth, 13, 3.0, 0.03);
-                let mut rng = ChaCha8Rng::seed_from_u64(14);
+                let recorded = perturb(&truth, perturb_seed, 3.0, 0.03);
+                let mut rng = ChaCha8Rng::seed_from_u64(corrupt_seed);
                 for img in &mut imgs {
                     for d in &mut img.data {
-                        if rng.random_range(0.0..1.0) < 0.3 && case != "outliers_only" {
+                        if rng.random_range(0.0..1.0) < 0.3
+                            && case != "outliers_only"
+                            && case != "clean"
+                        {
                             *d = 0;
                         }
                     }
                 }
-                let mut vs = views(&recorded, &imgs, &process);
-                for v in vs.iter_mut().filter(|_| case != "missing_only") {
+                let mut vs = if std::env::var("MERGE_TRUEPROC").is_ok() {
+                    let mut vs = views(&truth, &imgs, &process);
+                    for (v, cam) in vs.iter_mut().zip(&recorded.cameras) {
+                        let pose = cam.camera_to_world().unwrap();
+                        v.points_world
+                            .transform(&pose.compose(&v.camera_to_world.inverse()));
+                        v.camera_to_world = pose;
+                    }
+                    vs
+                } else {
+                    views(&recorded, &imgs, &process)
+                };
+                for v in vs
+                    .iter_mut()
+                    .filter(|_| case != "missing_only" && case != "clean")
+                {
                     let cloud = &mut v.points_world;
                     let b = cloud.bounds().unwrap();
                     let count = cloud.len() / 5;
@@ -610,12 +702,15 @@ fn explore() {
                     cloud.camera_ids = None;
                 }
                 let result = refine_views(&vs, 0, &options).unwrap();
+                if std::env::var("MERGE_VERBOSE").is_ok() {
+                    print_offsets(&result.camera_to_world, &truth, 0);
+                }
                 worst(&pose_errors(&result.camera_to_world, &truth, 0))
             }
             other => panic!("unknown case {other}"),
         };
         eprintln!(
-            "EXPLORE {case:9}: worst {deg:.4}° {mm:.2} mm ({:.1} s)",
+            "EXPLORE {spec:9}: worst {deg:.4}° {mm:.2} mm ({:.1} s)",
             t0.elapsed().as_secs_f64()
         );
     }
