@@ -118,6 +118,61 @@ fn print_offsets(corrected: &[RigidTransform], truth: &Rig, fixed_index: usize) 
     }
 }
 
+/// Experiment (`MERGE_FLOORSNAP=1`): each corrected pose moved by the
+/// smallest rigid motion (a rotation about the camera centre, then a shift
+/// along the floor normal) that puts the floor its own view found onto the
+/// floor camera 0's view found (the corrected rig keeps the fixed camera's
+/// recorded gauge, so the rig's `y = height` is not the target): the floor
+/// decides each camera's height and tilt relative to camera 0, the merge the
+/// rest.
+fn floor_snapped(
+    corrected: &[RigidTransform],
+    recorded: &Rig,
+    images: &[DepthImage],
+    process: &ProcessOptions,
+) -> Vec<RigidTransform> {
+    // Per camera its floor in the corrected world: (normal, a point).
+    let floors: Vec<Option<(DVec3, DVec3)>> = corrected
+        .iter()
+        .zip(&recorded.cameras)
+        .zip(images)
+        .map(|((pose, cam), image)| {
+            let pv = process_view(image, cam, &recorded.volume, &recorded.floor, process).unwrap();
+            let fit = pv.floor?;
+            let inv = cam.camera_to_world().unwrap().inverse();
+            let (n, q) = (fit.plane.normal, fit.plane.normal * fit.plane.offset);
+            let (n_c, q_c) = (inv.rotation * n, inv.apply_point_f64(q));
+            Some((pose.rotation * n_c, pose.apply_point_f64(q_c)))
+        })
+        .collect();
+    let Some((n0, q0)) = floors[0] else {
+        return corrected.to_vec();
+    };
+    corrected
+        .iter()
+        .zip(&floors)
+        .map(|(pose, floor)| {
+            let Some((n, q)) = *floor else {
+                return *pose;
+            };
+            let c = pose.translation;
+            let axis = n.cross(n0);
+            let snap = if axis.length() > 1e-12 {
+                let r = glam::DMat3::from_axis_angle(
+                    axis.normalize(),
+                    n.dot(n0).clamp(-1.0, 1.0).acos(),
+                );
+                RigidTransform::new(r, c - r * c)
+            } else {
+                RigidTransform::new(glam::DMat3::IDENTITY, DVec3::ZERO)
+            };
+            let shift = n0 * n0.dot(q0 - snap.apply_point_f64(q));
+            let moved = snap.compose(pose);
+            RigidTransform::new(moved.rotation, moved.translation + shift)
+        })
+        .collect()
+}
+
 fn worst(errors: &[(f64, f64)]) -> (f64, f64) {
     errors
         .iter()
@@ -135,6 +190,20 @@ fn views(rig: &Rig, images: &[DepthImage], process: &ProcessOptions) -> Vec<View
                 let pv = process_view(image, cam, &rig.volume, &rig.floor, process).unwrap();
                 if std::env::var("MERGE_STATS").is_ok() {
                     eprintln!("STATS cam {}: {:?}", cam.id, pv.stats);
+                    if let Some(f) = &pv.floor {
+                        // The floor found, in this rig's world frame: tilt
+                        // from +Y and height at the camera's foot point.
+                        let c = cam.camera_to_world().unwrap().translation;
+                        let foot = DVec3::new(c.x, 0.0, c.z);
+                        let h = -f.plane.distance(foot) / f.plane.normal.y;
+                        eprintln!(
+                            "FLOOR cam {}: tilt {:.4}°, height below the camera {:+.2} mm, {} inliers",
+                            cam.id,
+                            f.plane.tilt_deg(),
+                            -h * 1e3,
+                            f.inliers
+                        );
+                    }
                 }
                 let mut cloud = pv.points_world;
                 if let Ok(size) = std::env::var("MERGE_CAMVOXEL") {
@@ -576,7 +645,10 @@ fn explore_options() -> MultiviewOptions {
 /// `MERGE_NOCROP=1` (no booth-volume crop), `MERGE_CAMVOXEL=0.005` (voxels
 /// in each camera's frame; set `MERGE_VOXEL=0` with it), `MERGE_TRUEPROC=1`
 /// (the corrupted cases processed with the true poses, as `trueproc`),
-/// `MERGE_STATS=1` (print each view's `ProcessStats`).
+/// `MERGE_KEEPFLOOR=1` (no floor removal), `MERGE_STATS=1` (print each
+/// view's `ProcessStats` and floor), `MERGE_VERBOSE=1` (per-camera centre
+/// offsets, corrupted cases), `MERGE_FLOORSNAP=1` ([`floor_snapped`] after
+/// the merge, corrupted cases; case `snaptruth` applies it to the true rig).
 #[test]
 #[ignore]
 fn explore() {
@@ -636,6 +708,17 @@ fn explore() {
                 }
                 let result = refine_views(&vs, 0, &options).unwrap();
                 worst(&pose_errors(&result.camera_to_world, &truth, 0))
+            }
+            "snaptruth" => {
+                let imgs = images(&demo, &truth);
+                let poses: Vec<RigidTransform> = truth
+                    .cameras
+                    .iter()
+                    .map(|c| c.camera_to_world().unwrap())
+                    .collect();
+                let poses = floor_snapped(&poses, &truth, &imgs, &process);
+                print_offsets(&poses, &truth, 0);
+                worst(&pose_errors(&poses, &truth, 0))
             }
             "lowres" => {
                 let (low, low_truth) = session("lowres-320");
@@ -702,10 +785,14 @@ fn explore() {
                     cloud.camera_ids = None;
                 }
                 let result = refine_views(&vs, 0, &options).unwrap();
-                if std::env::var("MERGE_VERBOSE").is_ok() {
-                    print_offsets(&result.camera_to_world, &truth, 0);
+                let mut poses = result.camera_to_world.clone();
+                if std::env::var("MERGE_FLOORSNAP").is_ok() {
+                    poses = floor_snapped(&poses, &recorded, &imgs, &process);
                 }
-                worst(&pose_errors(&result.camera_to_world, &truth, 0))
+                if std::env::var("MERGE_VERBOSE").is_ok() {
+                    print_offsets(&poses, &truth, 0);
+                }
+                worst(&pose_errors(&poses, &truth, 0))
             }
             other => panic!("unknown case {other}"),
         };
