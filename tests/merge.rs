@@ -19,12 +19,15 @@ use scanbooth::register::{
 };
 use std::path::PathBuf;
 
-/// What the merge reaches at 640×480 (worst camera): measured 0.075° /
-/// 1.53 mm with camera 0 fixed and 0.059° / 1.49 mm with camera 3 (denoised
-/// symmetric point-to-plane after radius + plane outlier removal), so the
-/// issue's bar (0.2°, 2 mm) is asserted for the camera centre and a tighter
-/// guard for the rotation. The figure scatters by ±0.5 mm with small changes
-/// of the point set (docs/registration.md, "Outliers").
+/// What the merge reaches at 640×480 from perturbation seed 11 (worst
+/// camera): measured 0.075° / 1.53 mm with camera 0 fixed and 0.059° /
+/// 1.49 mm with camera 3 (denoised symmetric point-to-plane after radius +
+/// plane outlier removal), so the bar (0.2°, 2 mm) is asserted for
+/// the camera centre and a tighter guard for the rotation **at this seed**.
+/// Other perturbations of the same session land at 1.5-3.3 mm (the
+/// world-frame voxel grid's phase changes the point set;
+/// `clean_demo_from_other_perturbations_guard` and docs/registration.md,
+/// "Grid normals across holes"): the bar is not met in general.
 const GUARD_ROTATION_DEG: f64 = 0.1;
 const GUARD_TRANSLATION_MM: f64 = 2.0;
 
@@ -295,6 +298,40 @@ fn demo_640_merge_recovers_every_pose_whichever_camera_is_fixed() {
         );
         assert!(angle.to_degrees() < 0.02 && dist < 0.5e-3);
     }
+}
+
+/// Guard, not the bar: the clean demo merged from three more perturbations
+/// (seeds 13, 23, 31; camera 0 fixed). Measured 3.28 / 2.37 / 2.09 mm worst
+/// camera centre (mean 2.58), rotations 0.07-0.10°: the 2 mm is met at
+/// seed 11 (the test above) and 31-like seeds, not at 13 or 23.
+#[test]
+fn clean_demo_from_other_perturbations_guard() {
+    let (session, truth) = session("demo");
+    let imgs = images(&session, &truth);
+    let mut centres = Vec::new();
+    for seed in [13u64, 23, 31] {
+        let recorded = perturb(&truth, seed, 3.0, 0.03);
+        let out = merge_shot(
+            &recorded,
+            &imgs,
+            &ProcessOptions::default(),
+            &MultiviewOptions::default(),
+            0,
+        )
+        .unwrap();
+        let poses: Vec<RigidTransform> = out
+            .rig
+            .cameras
+            .iter()
+            .map(|c| c.camera_to_world().unwrap())
+            .collect();
+        let (deg, mm) = worst(&pose_errors(&poses, &truth, 0));
+        eprintln!("clean demo, perturbation {seed}: worst {deg:.4}° {mm:.3} mm");
+        assert!(deg < 0.12 && mm < 3.6, "seed {seed}: {deg}° {mm} mm");
+        centres.push(mm);
+    }
+    let mean = centres.iter().sum::<f64>() / centres.len() as f64;
+    assert!(mean < 2.9, "mean worst centre {mean} mm");
 }
 
 #[test]
