@@ -570,11 +570,56 @@ fn surface_errors(
         .collect()
 }
 
-/// Run with `cargo test --test merge diagnose_bias -- --ignored --nocapture`:
-/// renders the demo body through booth6(640, 480) with exact depth and with
-/// each sensor effect alone, merges from the true rig and from a perturbed
-/// one, and prints the worst pose errors; asserts that exact depth stays at
-/// the truth. Ignored by default (it renders and merges 16 times, ~2 min).
+/// With exact depth images (no sensor effects: the renderer's depth
+/// rounded to the file's 1 mm) of the demo body through the true
+/// booth6(640, 480) rig, the merge from perturbation seed 11 with the
+/// quadric surface (`quadric`) stays at the truth: measured 0.025° /
+/// 0.84 mm (worst camera), asserted under 0.05° / 1.5 mm. This is what
+/// shows that renderer and back-projection agree and that the refinement
+/// itself is unbiased; the default (plane) surface lands at 0.114° /
+/// 4.80 mm on the same images (its silhouette bias, docs/registration.md,
+/// "The denoised surface's own bias"), which the test prints.
+#[test]
+fn exact_depth_merge_with_the_quadric_surface_stays_at_the_truth() {
+    let (scene, _) = demo_scene();
+    let (_, truth) = session("demo");
+    let mut rig = truth.clone();
+    for cam in &mut rig.cameras {
+        cam.sensor = scanbooth::calib::SensorModel::default();
+    }
+    let imgs = scanbooth::synth::scan::render_shot(&scene, &rig, 7, false).unwrap();
+    let start = perturb(&rig, 11, 3.0, 0.03);
+    let worst_with = |options: &MultiviewOptions| {
+        let out = merge_shot(&start, &imgs, &ProcessOptions::default(), options, 0).unwrap();
+        let poses: Vec<RigidTransform> = out
+            .rig
+            .cameras
+            .iter()
+            .map(|c| c.camera_to_world().unwrap())
+            .collect();
+        worst(&pose_errors(&poses, &truth, 0))
+    };
+    let (deg, mm) = worst_with(&MultiviewOptions {
+        quadric: true,
+        ..Default::default()
+    });
+    let (plane_deg, plane_mm) = worst_with(&MultiviewOptions::default());
+    eprintln!(
+        "exact depth from seed 11: quadric surface {deg:.4}° {mm:.2} mm, plane surface {plane_deg:.4}° {plane_mm:.2} mm"
+    );
+    assert!(
+        deg < 0.05 && mm < 1.5,
+        "quadric, exact depth: {deg}° {mm} mm"
+    );
+}
+
+/// Run with `cargo test --test merge diagnose_bias -- --ignored --nocapture`
+/// (`MERGE_OPTIONS` as for `explore`, `MERGE_TRIM` silhouette trim, px;
+/// `DIAG_ONLY=lateral` one configuration): renders the demo body through
+/// booth6(640, 480) with exact depth and with each sensor effect alone,
+/// merges from the true rig and from a perturbed one, and prints the worst
+/// pose errors (docs/registration.md). Prints only; the exact-depth claim
+/// is asserted by `exact_depth_merge_with_the_quadric_surface_stays_at_the_truth`.
 #[test]
 #[ignore]
 fn diagnose_bias() {
@@ -617,18 +662,21 @@ fn diagnose_bias() {
             ("truth", rig.clone()),
             ("perturbed", perturb(&rig, 11, 3.0, 0.03)),
         ] {
-            let mut options = MultiviewOptions::default();
+            let mut options = explore_options();
             if let Ok(v) = std::env::var("DIAG_INCIDENCE") {
                 options.max_incidence_deg = v.parse().unwrap();
             }
-            options.symmetric = std::env::var("DIAG_SYMMETRIC").is_ok();
             if let Ok(v) = std::env::var("DIAG_POINTS") {
                 options.max_points_per_view = v.parse().unwrap();
             }
             if let Ok(v) = std::env::var("DIAG_NORMAL_RADIUS") {
                 options.normal_radius = v.parse().unwrap();
             }
-            let out = merge_shot(&start, &imgs, &ProcessOptions::default(), &options, 0).unwrap();
+            let process = ProcessOptions {
+                silhouette_trim_px: std::env::var("MERGE_TRIM").map_or(0, |v| v.parse().unwrap()),
+                ..Default::default()
+            };
+            let out = merge_shot(&start, &imgs, &process, &options, 0).unwrap();
             let poses: Vec<RigidTransform> = out
                 .rig
                 .cameras
@@ -643,13 +691,6 @@ fn diagnose_bias() {
                 "DIAG {name:16} from {start_name:9}: worst {deg:.4}° {mm:.2} mm centre; surface worst RMS {rms:.2} mm, max {max:.2} mm; {} it",
                 out.report.iterations
             );
-            // The one claim the diagnosis rests on: with exact depth the
-            // merge stays at the truth up to the depth file's 1 mm rounding
-            // (measured 0.023°, 0.85 mm on the current demo body), so renderer and back-projection
-            // agree and the bias comes from the sensor effects.
-            if name == "exact depth" {
-                assert!(deg < 0.05 && mm < 1.5, "exact depth: {deg}° {mm} mm");
-            }
         }
     }
 }

@@ -16,6 +16,8 @@
 //! - [`rig_refine`]: `scanbooth calib refine`: a rig's extrinsics refined
 //!   from recorded sessions (one joint solve over every shot), with the
 //!   evidence thresholds that refuse a weak result (docs/calibration.md).
+//! - `surface`: local quadric height-field fits (the refinement's
+//!   curvature-exact denoised surface, `MultiviewOptions::quadric`).
 //! - [`larap`]: lattice-based as-rigid-as-possible non-rigid ICP (paper
 //!   §2.1; docs/larap.md).
 //! - [`articulated`]: articulated ICP posing the template's skeleton (and
@@ -33,6 +35,7 @@ mod neighbourhood;
 mod occupancy;
 pub mod rig_refine;
 pub mod robust;
+mod surface;
 
 pub use icp::{
     IcpOptions, IcpResult, IcpTarget, NormalEquations, PointToPlane, Stage, Termination,

@@ -25,7 +25,7 @@ use super::icp::{
     IcpTarget, NormalEquations, PointToPlane, Stage, Termination, exp_update,
     relative_change_small, solve_spd, update_is_small, validate_common,
 };
-use super::neighbourhood::{Moments, neighbourhood_moments};
+use super::neighbourhood::{Moments, map_neighbourhoods, neighbourhood_moments};
 use super::{Kernel, RegisterError};
 use crate::calib::Rig;
 use crate::depth::{ProcessOptions, process_view};
@@ -122,6 +122,17 @@ pub struct MultiviewOptions {
     /// as measured in the merged cloud.
     #[serde(default)]
     pub denoise: bool,
+    /// The refinement normals (and, with `denoise`, the denoised points)
+    /// from a quadric height field fitted over the `normal_radius`
+    /// neighbourhood and evaluated at the point itself
+    /// (`register::surface`), instead of the neighbourhood's plane: exact
+    /// on curved surfaces whatever the neighbourhood's shape (cut off at a
+    /// silhouette or a hole), where the plane moves a point by the patch's
+    /// mean height. Points whose fit is missing or noisier than the point
+    /// keep the plane's normal and their measured position. A missing JSON
+    /// field means false (what reports written before it ran with).
+    #[serde(default)]
+    pub quadric: bool,
     /// The refined poses are applied only when they lower the views' inlier
     /// RMSE (at the last stage's distance) by at least this fraction of its
     /// value under the input poses; otherwise the input (recorded) poses are
@@ -196,6 +207,7 @@ impl Default for MultiviewOptions {
             objective: Objective::PointToPlane,
             plane: default_plane(),
             denoise: true,
+            quadric: false,
             min_rmse_gain: default_min_rmse_gain(),
             // Radius outlier removal (8 points within 2.5 cm) and a 3σ plane
             // test: measured on the outliers + missing-pixels case and the
@@ -542,7 +554,12 @@ fn prepare_views<'a>(views: &'a [View], options: &MultiviewOptions) -> Cow<'a, [
                     } else {
                         Cow::Borrowed(&v.points_world)
                     };
-                    with_neighbourhood_normals(&cleaned, options.normal_radius, options.denoise)
+                    with_neighbourhood_normals(
+                        &cleaned,
+                        options.normal_radius,
+                        options.denoise,
+                        options.quadric,
+                    )
                 } else {
                     v.points_world.clone()
                 };
@@ -1321,7 +1338,10 @@ fn fit_plane(m: &Moments, p: glam::DVec3) -> Option<(glam::DVec3, glam::DVec3, f
 /// eigenvector of the smallest eigenvalue of the covariance of the points
 /// within `radius` (m), flipped to agree with the input normal (which faces
 /// the camera); with `project`, every point moved onto that plane through
-/// the neighbourhood mean. Points with fewer than [`MIN_NORMAL_NEIGHBOURS`]
+/// the neighbourhood mean. With `quadric`, normal and (with `project`)
+/// point come from the quadric height field fitted around each point
+/// ([`crate::register::surface`]) instead, where it exists (else the
+/// plane's normal and the measured point). Points with fewer than [`MIN_NORMAL_NEIGHBOURS`]
 /// neighbours, non-finite points and degenerate neighbourhoods keep their
 /// input normal and position. A cloud without normals is returned
 /// unchanged. Neighbourhoods from [`neighbourhood_moments`] (exactly the
@@ -1330,30 +1350,61 @@ pub(crate) fn with_neighbourhood_normals(
     cloud: &PointCloud,
     radius: f64,
     project: bool,
+    quadric: bool,
 ) -> PointCloud {
     let Some(input) = cloud.normals.as_deref() else {
         return cloud.clone();
     };
     let moments = neighbourhood_moments(&cloud.positions, radius);
-    let fitted: Vec<(glam::Vec3, glam::Vec3)> = cloud
+    let planes: Vec<Option<(glam::DVec3, glam::DVec3)>> = cloud
         .positions
         .par_iter()
         .zip(input)
         .zip(&moments)
         .map(|((p, n_in), m)| {
-            let pd = p.as_dvec3();
-            let Some((n, mean, _)) = m.as_ref().and_then(|m| fit_plane(m, pd)) else {
-                return (*p, *n_in);
-            };
-            let n = if n.dot(n_in.as_dvec3()) < 0.0 { -n } else { n };
-            let moved = if project {
-                pd - n * n.dot(pd - mean)
-            } else {
-                pd
-            };
-            (moved.as_vec3(), n.as_vec3())
+            let (n, mean, _) = m.as_ref().and_then(|m| fit_plane(m, p.as_dvec3()))?;
+            Some((if n.dot(n_in.as_dvec3()) < 0.0 { -n } else { n }, mean))
         })
         .collect();
+    let fitted: Vec<(glam::Vec3, glam::Vec3)> = if quadric {
+        let fits = map_neighbourhoods(&cloud.positions, radius, |i, p, neighbours| {
+            let (n, _) = planes[i]?;
+            crate::register::surface::fit_quadric(p.as_dvec3(), n, neighbours, radius)
+        });
+        cloud
+            .positions
+            .iter()
+            .zip(input)
+            .zip(planes.iter().zip(fits))
+            .map(|((p, n_in), (plane, fit))| match (plane, fit.flatten()) {
+                (_, Some(f)) => (
+                    if project { f.point.as_vec3() } else { *p },
+                    f.normal.as_vec3(),
+                ),
+                (Some((n, _)), None) => (*p, n.as_vec3()),
+                (None, None) => (*p, *n_in),
+            })
+            .collect()
+    } else {
+        cloud
+            .positions
+            .iter()
+            .zip(input)
+            .zip(&planes)
+            .map(|((p, n_in), plane)| match plane {
+                Some((n, mean)) => {
+                    let pd = p.as_dvec3();
+                    let moved = if project {
+                        (pd - *n * n.dot(pd - *mean)).as_vec3()
+                    } else {
+                        *p
+                    };
+                    (moved, n.as_vec3())
+                }
+                None => (*p, *n_in),
+            })
+            .collect()
+    };
     PointCloud {
         positions: fitted.iter().map(|f| f.0).collect(),
         normals: Some(fitted.iter().map(|f| f.1).collect()),
@@ -1615,7 +1666,7 @@ mod tests {
             normals: Some(normals),
             ..Default::default()
         };
-        let out = with_neighbourhood_normals(&cloud, 0.012, false);
+        let out = with_neighbourhood_normals(&cloud, 0.012, false, false);
         let n = out.normals.as_ref().unwrap();
         assert_eq!(n.len(), 400);
         for v in n {
@@ -1625,7 +1676,7 @@ mod tests {
             );
         }
         // Too small a radius (no neighbour besides the point): input kept.
-        let same = with_neighbourhood_normals(&cloud, 0.001, false);
+        let same = with_neighbourhood_normals(&cloud, 0.001, false, false);
         assert_eq!(same.normals, cloud.normals);
     }
 
@@ -1647,8 +1698,8 @@ mod tests {
             ..Default::default()
         };
         let radius = 0.025;
-        let denoised = with_neighbourhood_normals(&cloud, radius, true);
-        let kept = with_neighbourhood_normals(&cloud, radius, false);
+        let denoised = with_neighbourhood_normals(&cloud, radius, true, false);
+        let kept = with_neighbourhood_normals(&cloud, radius, false, false);
         let interior = |p: &Vec3| {
             p.x > radius as f32
                 && p.x < 0.145 - radius as f32

@@ -71,6 +71,70 @@ fn cell(p: Vec3, inv: f32) -> Option<[i32; 3]> {
 /// `radius` (m) (module docs); `None` for a non-finite point, and for every
 /// point when `radius` is not positive and finite. Parallel over cells.
 pub(crate) fn neighbourhood_moments(points: &[Vec3], radius: f64) -> Vec<Option<Moments>> {
+    map_candidates(points, radius, |p, candidates, r_sq| {
+        let pd = p.as_dvec3();
+        let mut m = Moments::default();
+        for &q in candidates {
+            let d = q - p;
+            if d.x * d.x + d.y * d.y + d.z * d.z <= r_sq {
+                // The offset in f64 from the f32 coordinates (their f32
+                // difference would round).
+                let d = q.as_dvec3() - pd;
+                m.count += 1;
+                m.sum += d;
+                m.outer[0] += d.x * d.x;
+                m.outer[1] += d.x * d.y;
+                m.outer[2] += d.x * d.z;
+                m.outer[3] += d.y * d.y;
+                m.outer[4] += d.y * d.z;
+                m.outer[5] += d.z * d.z;
+            }
+        }
+        m
+    })
+}
+
+/// `f(i, p, neighbours)` for every point `p = points[i]` (m), `neighbours`
+/// its neighbours within `radius` (m): exactly the set
+/// [`neighbourhood_moments`] sums over, the point itself included, in an
+/// unspecified order. `None` for a non-finite point, and for every point
+/// when `radius` is not positive and finite. Parallel over cells.
+pub(crate) fn map_neighbourhoods<T, F>(points: &[Vec3], radius: f64, f: F) -> Vec<Option<T>>
+where
+    T: Send + Clone,
+    F: Fn(usize, Vec3, &[Vec3]) -> T + Sync,
+{
+    map_candidates_indexed(points, radius, |i, p, candidates, r_sq| {
+        let hits: Vec<Vec3> = candidates
+            .iter()
+            .copied()
+            .filter(|&q| {
+                let d = q - p;
+                d.x * d.x + d.y * d.y + d.z * d.z <= r_sq
+            })
+            .collect();
+        f(i, p, &hits)
+    })
+}
+
+/// `per_point(p, candidates, r²)` for every finite point `p` of `points`,
+/// `candidates` the points of the 27 grid cells around `p`'s (a superset
+/// of its neighbours within `radius`; the caller applies the f32 distance
+/// test against `r²`, module docs).
+fn map_candidates<T, F>(points: &[Vec3], radius: f64, per_point: F) -> Vec<Option<T>>
+where
+    T: Send + Clone,
+    F: Fn(Vec3, &[Vec3], f32) -> T + Sync,
+{
+    map_candidates_indexed(points, radius, |_, p, c, r_sq| per_point(p, c, r_sq))
+}
+
+/// [`map_candidates`] with the point's index passed to `per_point`.
+fn map_candidates_indexed<T, F>(points: &[Vec3], radius: f64, per_point: F) -> Vec<Option<T>>
+where
+    T: Send + Clone,
+    F: Fn(usize, Vec3, &[Vec3], f32) -> T + Sync,
+{
     let r = radius as f32;
     if !(r.is_finite() && r > 0.0) {
         return vec![None; points.len()];
@@ -93,7 +157,7 @@ pub(crate) fn neighbourhood_moments(points: &[Vec3], radius: f64) -> Vec<Option<
     }
     let index: HashMap<[i32; 3], (usize, usize)> =
         ranges.iter().map(|&(c, s, e)| (c, (s, e))).collect();
-    let per_cell: Vec<Vec<(u32, Moments)>> = ranges
+    let per_cell: Vec<Vec<(u32, T)>> = ranges
         .par_iter()
         .map(|&(c, start, end)| {
             let mut candidates: Vec<Vec3> = Vec::new();
@@ -114,26 +178,10 @@ pub(crate) fn neighbourhood_moments(points: &[Vec3], radius: f64) -> Vec<Option<
             order[start..end]
                 .iter()
                 .map(|&i| {
-                    let p = points[i as usize];
-                    let pd = p.as_dvec3();
-                    let mut m = Moments::default();
-                    for &q in &candidates {
-                        let d = q - p;
-                        if d.x * d.x + d.y * d.y + d.z * d.z <= r_sq {
-                            // The offset in f64 from the f32 coordinates
-                            // (their f32 difference would round).
-                            let d = q.as_dvec3() - pd;
-                            m.count += 1;
-                            m.sum += d;
-                            m.outer[0] += d.x * d.x;
-                            m.outer[1] += d.x * d.y;
-                            m.outer[2] += d.x * d.z;
-                            m.outer[3] += d.y * d.y;
-                            m.outer[4] += d.y * d.z;
-                            m.outer[5] += d.z * d.z;
-                        }
-                    }
-                    (i, m)
+                    (
+                        i,
+                        per_point(i as usize, points[i as usize], &candidates, r_sq),
+                    )
                 })
                 .collect()
         })
