@@ -9,7 +9,7 @@ use scanbooth::calib::booth::booth6;
 use scanbooth::calib::{BoothVolume, Camera, SensorModel};
 use scanbooth::depth::{
     ProcessOptions, VoxelGrid, VoxelKey, backproject, crop_to_volume, estimate_grid_normals,
-    find_floor, process_view, remove_floor, remove_flying_pixels,
+    find_floor, process_view, remove_floor, remove_flying_pixels, remove_flying_pixels_with,
 };
 use scanbooth::geom::{KdTree, PointCloud};
 use scanbooth::io::depth_png::DepthImage;
@@ -143,6 +143,40 @@ fn small_camera() -> Camera {
         ],
         sensor: SensorModel::default(),
     }
+}
+
+/// `remove_flying_pixels_with(.., 2)`: a pixel needs two jumping
+/// 4-neighbours to be flying, so the two columns of a clean step edge stay
+/// (each has one jump, across the edge) while a mixed return between the two
+/// sides (1.25 m at row 10 of the 1.0 / 1.5 m step) is dropped, with the two
+/// pixels above and below it that now jump both across the edge and to it.
+/// The default rule (1) drops both edge columns and the pixel right of the
+/// mixed one: 61.
+#[test]
+fn flying_pixels_with_two_jumps_keep_a_clean_edge_and_drop_a_mixed_return() {
+    let cam = small_camera();
+    let mut data: Vec<u16> = (0..30 * 40)
+        .map(|k| if k % 40 < 20 { 1000 } else { 1500 })
+        .collect();
+    data[10 * 40 + 20] = 1250;
+    let image = DepthImage {
+        width: 40,
+        height: 30,
+        data,
+    };
+    let mut strict = backproject(&image, &cam).unwrap();
+    assert_eq!(remove_flying_pixels(&mut strict, 0.03), 61);
+    let mut view = backproject(&image, &cam).unwrap();
+    assert_eq!(remove_flying_pixels_with(&mut view, 0.03, 2), 3);
+    let kept: std::collections::HashSet<(u32, u32)> =
+        (0..view.len()).map(|i| view.pixel(i).unwrap()).collect();
+    for gone in [(20, 9), (20, 10), (20, 11)] {
+        assert!(!kept.contains(&gone), "{gone:?} kept");
+    }
+    assert!(kept.contains(&(19, 10)) && kept.contains(&(21, 10)) && kept.contains(&(20, 12)));
+    // 0 means 1.
+    let mut zero = backproject(&image, &cam).unwrap();
+    assert_eq!(remove_flying_pixels_with(&mut zero, 0.03, 0), 61);
 }
 
 #[test]

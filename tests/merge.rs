@@ -674,6 +674,11 @@ fn diagnose_bias() {
             }
             let process = ProcessOptions {
                 silhouette_trim_px: std::env::var("MERGE_TRIM").map_or(0, |v| v.parse().unwrap()),
+                max_relative_jump: std::env::var("MERGE_JUMP")
+                    .map_or(scanbooth::depth::DEFAULT_MAX_RELATIVE_JUMP, |v| {
+                        v.parse().unwrap()
+                    }),
+                flying_min_jumps: std::env::var("MERGE_FLYJUMPS").map_or(1, |v| v.parse().unwrap()),
                 ..Default::default()
             };
             let out = merge_shot(&start, &imgs, &process, &options, 0).unwrap();
@@ -692,6 +697,121 @@ fn diagnose_bias() {
                 out.report.iterations
             );
         }
+    }
+}
+
+/// Run with `cargo test --test merge diagnose_surface_offsets -- --ignored
+/// --nocapture` (`DIAG_ONLY` as for `diagnose_bias`, `MERGE_OPTIONS` for the
+/// refinement surface): every view of the demo scene processed with its TRUE
+/// pose; per bin of incidence (angle between the true surface normal and
+/// the ray to the camera) the mean and RMS signed distance (mm, + outside
+/// the body) of the processed points and of the refinement's surface
+/// (`refinement_cloud`) to the true body mesh. Prints only.
+#[test]
+#[ignore]
+fn diagnose_surface_offsets() {
+    let (scene, _) = demo_scene();
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/sessions/demo/ground_truth");
+    let body = scanbooth::io::ply::read_ply(&dir.join("body.ply"))
+        .unwrap()
+        .into_mesh();
+    let normals = body.vertex_normals();
+    let mut incident: Vec<Vec<usize>> = vec![Vec::new(); body.positions.len()];
+    for (t, tri) in body.triangles.iter().enumerate() {
+        for &v in tri {
+            incident[v as usize].push(t);
+        }
+    }
+    let tree = scanbooth::geom::KdTree::build(&body.positions);
+    // Signed distance (m) and unit normal at the closest point, from the
+    // triangles around the nearest vertex.
+    let signed = |p: Vec3| -> (f64, Vec3) {
+        let v = tree.nearest(p).unwrap().index;
+        let mut best = (f32::INFINITY, Vec3::ZERO, Vec3::ZERO);
+        for &t in &incident[v] {
+            let [a, b, c] = body.triangles[t].map(|i| body.positions[i as usize]);
+            let q = scanbooth::register::larap::eval::closest_point_on_triangle(p, a, b, c);
+            let d = (p - q).length();
+            if d < best.0 {
+                best = (d, q, (b - a).cross(c - a).normalize_or(normals[v]));
+            }
+        }
+        let n = if best.2.dot(normals[v]) < 0.0 {
+            -best.2
+        } else {
+            best.2
+        };
+        (f64::from((p - best.1).dot(n)), n)
+    };
+    let (_, truth) = session("demo");
+    let full = truth.cameras[0].sensor.clone();
+    let only = std::env::var("DIAG_ONLY").unwrap_or_default();
+    let mut rig = truth.clone();
+    for cam in &mut rig.cameras {
+        let mut s = scanbooth::calib::SensorModel::default();
+        match only.as_str() {
+            "lateral" => s.lateral_jitter_px = full.lateral_jitter_px,
+            "axial" => s.axial_noise = full.axial_noise,
+            "disparity" => s.disparity = full.disparity,
+            "full" => s = full.clone(),
+            _ => {}
+        }
+        cam.sensor = s;
+    }
+    let sensor = !only.is_empty();
+    let imgs = scanbooth::synth::scan::render_shot(&scene, &rig, 7, sensor).unwrap();
+    let options = explore_options();
+    let bins = [0.0, 45.0, 60.0, 70.0, 78.0, 84.0, 90.0, 100.0, 180.1];
+    let mut raw = vec![(0usize, 0.0f64, 0.0f64); bins.len() - 1];
+    let mut surf = raw.clone();
+    for (cam, image) in rig.cameras.iter().zip(&imgs) {
+        let process = ProcessOptions {
+            voxel_size: std::env::var("MERGE_VOXEL").map_or(0.005, |v| v.parse().unwrap()),
+            max_relative_jump: std::env::var("MERGE_JUMP")
+                .map_or(scanbooth::depth::DEFAULT_MAX_RELATIVE_JUMP, |v| {
+                    v.parse().unwrap()
+                }),
+            flying_min_jumps: std::env::var("MERGE_FLYJUMPS").map_or(1, |v| v.parse().unwrap()),
+            ..Default::default()
+        };
+        let pv = process_view(image, cam, &rig.volume, &rig.floor, &process).unwrap();
+        let centre = cam.camera_to_world().unwrap().translation;
+        let refined = scanbooth::register::refinement_cloud(&pv.points_world, centre, &options);
+        for (cloud, acc) in [(&pv.points_world, &mut raw), (&refined, &mut surf)] {
+            for &p in &cloud.positions {
+                if p.y < 0.05 {
+                    continue; // the floor band
+                }
+                let (d, n) = signed(p);
+                if d.abs() > 0.02 {
+                    continue;
+                }
+                let ray = (centre.as_vec3() - p).normalize();
+                let inc = f64::from(n.dot(ray).clamp(-1.0, 1.0)).acos().to_degrees();
+                if let Some(k) = bins.windows(2).position(|w| inc >= w[0] && inc < w[1]) {
+                    acc[k].0 += 1;
+                    acc[k].1 += d;
+                    acc[k].2 += d * d;
+                }
+            }
+        }
+    }
+    for (k, w) in bins.windows(2).enumerate() {
+        let show = |(n, s, q): (usize, f64, f64)| {
+            let n1 = n.max(1) as f64;
+            format!(
+                "{n:6} pts mean {:+.3} rms {:.3}",
+                s / n1 * 1e3,
+                (q / n1).sqrt() * 1e3
+            )
+        };
+        eprintln!(
+            "OFFSETS {only:9} incidence {:4.0}-{:4.0}°: measured {} | refinement surface {}",
+            w[0],
+            w[1].min(180.0),
+            show(raw[k]),
+            show(surf[k])
+        );
     }
 }
 
@@ -740,6 +860,7 @@ fn explore() {
         crop_to_volume: std::env::var("MERGE_NOCROP").is_err(),
         floor: std::env::var("MERGE_KEEPFLOOR").is_err(),
         voxel_size: std::env::var("MERGE_VOXEL").map_or(0.005, |v| v.parse().unwrap()),
+        flying_min_jumps: std::env::var("MERGE_FLYJUMPS").map_or(1, |v| v.parse().unwrap()),
         ..Default::default()
     };
     let cases =

@@ -95,6 +95,19 @@ pub(crate) fn neighbours4(
 
 /// Drops flying pixels (module docs); returns how many were dropped.
 pub fn remove_flying_pixels(view: &mut BackprojectedView, max_relative_jump: f64) -> usize {
+    remove_flying_pixels_with(view, max_relative_jump, 1)
+}
+
+/// [`remove_flying_pixels`] where a pixel is flying when at least
+/// `min_jumps` of its present 4-neighbours (all of them, where fewer are
+/// present) differ in depth by more than `max_relative_jump`·z; 1 is
+/// [`remove_flying_pixels`], 0 is treated as 1. A pixel without neighbours
+/// is kept.
+pub fn remove_flying_pixels_with(
+    view: &mut BackprojectedView,
+    max_relative_jump: f64,
+    min_jumps: u32,
+) -> usize {
     let grid = pixel_lookup(view);
     let z = |i: u32| view.points_camera.positions[i as usize].z as f64;
     let keep: Vec<bool> = view
@@ -103,10 +116,14 @@ pub fn remove_flying_pixels(view: &mut BackprojectedView, max_relative_jump: f64
         .enumerate()
         .map(|(i, &k)| {
             let zi = z(i as u32);
-            neighbours4(&grid, view.width, view.height, k)
+            let present = neighbours4(&grid, view.width, view.height, k);
+            let present: Vec<u32> = present.iter().flatten().copied().collect();
+            let jumps = present
                 .iter()
-                .flatten()
-                .all(|&j| (z(j) - zi).abs() <= max_relative_jump * zi)
+                .filter(|&&j| (z(j) - zi).abs() > max_relative_jump * zi)
+                .count();
+            let needed = (min_jumps.max(1) as usize).min(present.len());
+            present.is_empty() || jumps < needed
         })
         .collect();
     retain_view(view, &keep)

@@ -24,7 +24,7 @@ pub use backproject::{
 };
 pub use filters::{
     DEFAULT_MAX_RELATIVE_JUMP, crop_to_volume, near_silhouette, pixel_lookup, remove_flying_pixels,
-    retain_cloud, retain_view,
+    remove_flying_pixels_with, retain_cloud, retain_view,
 };
 pub use floor::{FloorFit, FloorOptions, Plane, find_floor, remove_floor, remove_plane_band};
 pub use normals::{DEFAULT_NORMAL_REACH_PX, estimate_grid_normals, estimate_grid_normals_within};

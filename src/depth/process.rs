@@ -15,7 +15,8 @@
 //! ([`ProcessStats::accounted`]).
 
 use super::filters::{
-    DEFAULT_MAX_RELATIVE_JUMP, crop_to_volume, near_silhouette, remove_flying_pixels, retain_view,
+    DEFAULT_MAX_RELATIVE_JUMP, crop_to_volume, near_silhouette, remove_flying_pixels_with,
+    retain_view,
 };
 use super::floor::{FloorFit, FloorOptions, find_floor, remove_plane_band};
 use super::normals::{DEFAULT_NORMAL_REACH_PX, estimate_grid_normals_within};
@@ -48,6 +49,11 @@ pub struct ProcessOptions {
     /// [`DEFAULT_NORMAL_REACH_PX`] = 1, the 4-neighbours only: 2-3 px made
     /// the merge worse (docs/registration.md).
     pub normal_reach_px: u32,
+    /// A pixel is a flying pixel when at least this many of its 4-neighbours
+    /// (or all of them, where fewer have a point) jump by more than
+    /// `max_relative_jump` ([`super::filters::remove_flying_pixels_with`]);
+    /// default 1: any jump.
+    pub flying_min_jumps: u32,
 }
 
 impl Default for ProcessOptions {
@@ -60,6 +66,7 @@ impl Default for ProcessOptions {
             seed: 0,
             silhouette_trim_px: 0,
             normal_reach_px: DEFAULT_NORMAL_REACH_PX,
+            flying_min_jumps: 1,
         }
     }
 }
@@ -164,7 +171,11 @@ pub fn process_view(
         undistort_failed: view.skipped_undistort,
         ..Default::default()
     };
-    stats.flying = remove_flying_pixels(&mut view, options.max_relative_jump);
+    stats.flying = remove_flying_pixels_with(
+        &mut view,
+        options.max_relative_jump,
+        options.flying_min_jumps,
+    );
     if options.silhouette_trim_px > 0 {
         let edge = near_silhouette(&view, options.silhouette_trim_px, options.max_relative_jump);
         let keep: Vec<bool> = edge.iter().map(|e| !e).collect();

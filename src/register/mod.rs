@@ -44,7 +44,7 @@ pub use icp::{
 pub use multiview::{
     AlignmentStats, CameraReport, MergeOutput, MergeReport, MultiviewOptions, MultiviewResult,
     Objective, RigCameraEvidence, RigRefinement, View, merge_session, merge_shot, refine_rig,
-    refine_views,
+    refine_views, refinement_cloud,
 };
 pub use robust::Kernel;
 

@@ -526,11 +526,9 @@ impl Sums {
     }
 }
 
-/// The views as the refinement uses them: when `normal_radius > 0`,
-/// outliers left out ([`outliers`], `outlier_*` options) and neighbourhood
-/// normals (and the denoised surface) computed on what is left; grazing
-/// points dropped when `max_incidence_deg < 90`; borrowed unchanged
-/// otherwise. The views are prepared in parallel.
+/// The views as the refinement uses them ([`refinement_cloud`] of each,
+/// in parallel); borrowed unchanged when neither `normal_radius > 0` nor
+/// `max_incidence_deg < 90`.
 fn prepare_views<'a>(views: &'a [View], options: &MultiviewOptions) -> Cow<'a, [View]> {
     if !(options.normal_radius > 0.0 || options.max_incidence_deg < 90.0) {
         return Cow::Borrowed(views);
@@ -538,42 +536,55 @@ fn prepare_views<'a>(views: &'a [View], options: &MultiviewOptions) -> Cow<'a, [
     Cow::Owned(
         views
             .par_iter()
-            .map(|v| {
-                let cloud = if options.normal_radius > 0.0 {
-                    let flagged = outliers(
-                        &v.points_world,
-                        options.normal_radius,
-                        options.outlier_min_neighbours,
-                        options.outlier_plane_sigma,
-                    );
-                    let cleaned = if flagged.iter().any(|&f| f) {
-                        let mut kept = v.points_world.clone();
-                        let keep: Vec<bool> = flagged.iter().map(|f| !f).collect();
-                        crate::depth::retain_cloud(&mut kept, &keep);
-                        Cow::Owned(kept)
-                    } else {
-                        Cow::Borrowed(&v.points_world)
-                    };
-                    with_neighbourhood_normals(
-                        &cleaned,
-                        options.normal_radius,
-                        options.denoise,
-                        options.quadric,
-                    )
-                } else {
-                    v.points_world.clone()
-                };
-                View {
-                    points_world: facing_camera(
-                        cloud,
-                        v.camera_to_world.translation,
-                        options.max_incidence_deg,
-                    ),
-                    ..v.clone()
-                }
+            .map(|v| View {
+                points_world: refinement_cloud(
+                    &v.points_world,
+                    v.camera_to_world.translation,
+                    options,
+                ),
+                ..v.clone()
             })
             .collect(),
     )
+}
+
+/// One view's cloud (world frame, m, with normals) as the refinement uses
+/// it: when `normal_radius > 0`, outliers left out ([`outliers`],
+/// `outlier_*` options) and neighbourhood normals (and, with `denoise`, the
+/// denoised surface: plane or `quadric`) computed on what is left; then
+/// points facing away from `camera_centre` (world, m) by more than
+/// `max_incidence_deg` dropped. Public for diagnostics (how far the
+/// refinement's surface lies from the truth, tests/merge.rs).
+pub fn refinement_cloud(
+    cloud: &PointCloud,
+    camera_centre: glam::DVec3,
+    options: &MultiviewOptions,
+) -> PointCloud {
+    let surface = if options.normal_radius > 0.0 {
+        let flagged = outliers(
+            cloud,
+            options.normal_radius,
+            options.outlier_min_neighbours,
+            options.outlier_plane_sigma,
+        );
+        let cleaned = if flagged.iter().any(|&f| f) {
+            let mut kept = cloud.clone();
+            let keep: Vec<bool> = flagged.iter().map(|f| !f).collect();
+            crate::depth::retain_cloud(&mut kept, &keep);
+            Cow::Owned(kept)
+        } else {
+            Cow::Borrowed(cloud)
+        };
+        with_neighbourhood_normals(
+            &cleaned,
+            options.normal_radius,
+            options.denoise,
+            options.quadric,
+        )
+    } else {
+        cloud.clone()
+    };
+    facing_camera(surface, camera_centre, options.max_incidence_deg)
 }
 
 /// One shot's (prepared) views: kd-trees, strides and covariances.
