@@ -84,12 +84,16 @@ fn perturb(rig: &Rig, seed: u64, max_deg: f64, max_m: f64) -> Rig {
 /// Per camera (rotation deg, centre distance mm) of the corrected poses vs
 /// the truth, after aligning the corrected rig to the truth by the fixed
 /// camera (the merge fixes the gauge with it).
-fn pose_errors(corrected: &[RigidTransform], truth: &Rig, fixed_index: usize) -> Vec<(f64, f64)> {
-    let true_poses: Vec<RigidTransform> = truth
-        .cameras
+/// Every camera's camera-to-world pose of `rig`.
+fn poses_of(rig: &Rig) -> Vec<RigidTransform> {
+    rig.cameras
         .iter()
         .map(|c| c.camera_to_world().unwrap())
-        .collect();
+        .collect()
+}
+
+fn pose_errors(corrected: &[RigidTransform], truth: &Rig, fixed_index: usize) -> Vec<(f64, f64)> {
+    let true_poses = poses_of(truth);
     let align = true_poses[fixed_index].compose(&corrected[fixed_index].inverse());
     corrected
         .iter()
@@ -105,11 +109,7 @@ fn pose_errors(corrected: &[RigidTransform], truth: &Rig, fixed_index: usize) ->
 /// true camera's frame (x right, y down, z along the view), after aligning
 /// by the fixed camera.
 fn print_offsets(corrected: &[RigidTransform], truth: &Rig, fixed_index: usize) {
-    let true_poses: Vec<RigidTransform> = truth
-        .cameras
-        .iter()
-        .map(|c| c.camera_to_world().unwrap())
-        .collect();
+    let true_poses = poses_of(truth);
     let align = true_poses[fixed_index].compose(&corrected[fixed_index].inverse());
     for (k, (c, t)) in corrected.iter().zip(&true_poses).enumerate() {
         let d = align.compose(c).translation - t.translation;
@@ -229,27 +229,14 @@ fn demo_640_merge_recovers_every_pose_whichever_camera_is_fixed() {
     let (session, truth) = session("demo");
     let imgs = images(&session, &truth);
     let recorded = perturb(&truth, 11, 3.0, 0.03);
-    let before = pose_errors(
-        &recorded
-            .cameras
-            .iter()
-            .map(|c| c.camera_to_world().unwrap())
-            .collect::<Vec<_>>(),
-        &truth,
-        0,
-    );
+    let before = pose_errors(&poses_of(&recorded), &truth, 0);
     eprintln!("perturbed (relative to camera 0): {before:.2?}");
     let options = MultiviewOptions::default();
     let process = ProcessOptions::default();
     let mut corrected_by_fixed = Vec::new();
     for fixed in [0u16, 3] {
         let out = merge_shot(&recorded, &imgs, &process, &options, fixed).unwrap();
-        let poses: Vec<RigidTransform> = out
-            .rig
-            .cameras
-            .iter()
-            .map(|c| c.camera_to_world().unwrap())
-            .collect();
+        let poses = poses_of(&out.rig);
         let errors = pose_errors(&poses, &truth, fixed as usize);
         let (deg, mm) = worst(&errors);
         eprintln!(
@@ -319,12 +306,7 @@ fn clean_demo_from_other_perturbations_guard() {
             0,
         )
         .unwrap();
-        let poses: Vec<RigidTransform> = out
-            .rig
-            .cameras
-            .iter()
-            .map(|c| c.camera_to_world().unwrap())
-            .collect();
+        let poses = poses_of(&out.rig);
         let (deg, mm) = worst(&pose_errors(&poses, &truth, 0));
         eprintln!("clean demo, perturbation {seed}: worst {deg:.4}° {mm:.3} mm");
         assert!(deg < 0.12 && mm < 3.6, "seed {seed}: {deg}° {mm} mm");
@@ -347,12 +329,7 @@ fn lowres_320_merge_accuracy() {
         0,
     )
     .unwrap();
-    let poses: Vec<RigidTransform> = out
-        .rig
-        .cameras
-        .iter()
-        .map(|c| c.camera_to_world().unwrap())
-        .collect();
+    let poses = poses_of(&out.rig);
     let errors = pose_errors(&poses, &truth, 0);
     let (deg, mm) = worst(&errors);
     eprintln!(
@@ -548,11 +525,7 @@ fn surface_errors(
     fixed_index: usize,
     surface: &[DVec3],
 ) -> Vec<(f64, f64)> {
-    let true_poses: Vec<RigidTransform> = truth
-        .cameras
-        .iter()
-        .map(|c| c.camera_to_world().unwrap())
-        .collect();
+    let true_poses = poses_of(truth);
     let align = true_poses[fixed_index].compose(&corrected[fixed_index].inverse());
     corrected
         .iter()
@@ -591,12 +564,7 @@ fn exact_depth_merge_with_the_quadric_surface_stays_at_the_truth() {
     let start = perturb(&rig, 11, 3.0, 0.03);
     let worst_with = |options: &MultiviewOptions| {
         let out = merge_shot(&start, &imgs, &ProcessOptions::default(), options, 0).unwrap();
-        let poses: Vec<RigidTransform> = out
-            .rig
-            .cameras
-            .iter()
-            .map(|c| c.camera_to_world().unwrap())
-            .collect();
+        let poses = poses_of(&out.rig);
         worst(&pose_errors(&poses, &truth, 0))
     };
     let (deg, mm) = worst_with(&MultiviewOptions {
@@ -614,8 +582,8 @@ fn exact_depth_merge_with_the_quadric_surface_stays_at_the_truth() {
 }
 
 /// Run with `cargo test --test merge diagnose_bias -- --ignored --nocapture`
-/// (`MERGE_OPTIONS` as for `explore`, `MERGE_TRIM` silhouette trim, px;
-/// `DIAG_ONLY=lateral` one configuration): renders the demo body through
+/// (`MERGE_OPTIONS` and the process knobs as for `explore`;
+/// `DIAG_ONLY=lateral` the configurations whose name contains it): renders the demo body through
 /// booth6(640, 480) with exact depth and with each sensor effect alone,
 /// merges from the true rig and from a perturbed one, and prints the worst
 /// pose errors (docs/registration.md). Prints only; the exact-depth claim
@@ -672,22 +640,8 @@ fn diagnose_bias() {
             if let Ok(v) = std::env::var("DIAG_NORMAL_RADIUS") {
                 options.normal_radius = v.parse().unwrap();
             }
-            let process = ProcessOptions {
-                silhouette_trim_px: std::env::var("MERGE_TRIM").map_or(0, |v| v.parse().unwrap()),
-                max_relative_jump: std::env::var("MERGE_JUMP")
-                    .map_or(scanbooth::depth::DEFAULT_MAX_RELATIVE_JUMP, |v| {
-                        v.parse().unwrap()
-                    }),
-                flying_min_jumps: std::env::var("MERGE_FLYJUMPS").map_or(1, |v| v.parse().unwrap()),
-                ..Default::default()
-            };
-            let out = merge_shot(&start, &imgs, &process, &options, 0).unwrap();
-            let poses: Vec<RigidTransform> = out
-                .rig
-                .cameras
-                .iter()
-                .map(|c| c.camera_to_world().unwrap())
-                .collect();
+            let out = merge_shot(&start, &imgs, &explore_process(), &options, 0).unwrap();
+            let poses = poses_of(&out.rig);
             let (deg, mm) = worst(&pose_errors(&poses, &truth, 0));
             let surf = surface_errors(&poses, &truth, 0, &surface);
             let rms = surf.iter().fold(0.0f64, |a, e| a.max(e.0));
@@ -701,8 +655,9 @@ fn diagnose_bias() {
 }
 
 /// Run with `cargo test --test merge diagnose_surface_offsets -- --ignored
-/// --nocapture` (`DIAG_ONLY` as for `diagnose_bias`, `MERGE_OPTIONS` for the
-/// refinement surface): every view of the demo scene processed with its TRUE
+/// --nocapture` (`DIAG_ONLY=lateral|axial|disparity|full` the sensor
+/// effect, exact depth without it; `MERGE_OPTIONS` for the refinement
+/// surface and the process knobs as for `explore`): every view of the demo scene processed with its TRUE
 /// pose; per bin of incidence (angle between the true surface normal and
 /// the ray to the camera) the mean and RMS signed distance (mm, + outside
 /// the body) of the processed points and of the refinement's surface
@@ -765,16 +720,7 @@ fn diagnose_surface_offsets() {
     let mut raw = vec![(0usize, 0.0f64, 0.0f64); bins.len() - 1];
     let mut surf = raw.clone();
     for (cam, image) in rig.cameras.iter().zip(&imgs) {
-        let process = ProcessOptions {
-            voxel_size: std::env::var("MERGE_VOXEL").map_or(0.005, |v| v.parse().unwrap()),
-            max_relative_jump: std::env::var("MERGE_JUMP")
-                .map_or(scanbooth::depth::DEFAULT_MAX_RELATIVE_JUMP, |v| {
-                    v.parse().unwrap()
-                }),
-            flying_min_jumps: std::env::var("MERGE_FLYJUMPS").map_or(1, |v| v.parse().unwrap()),
-            ..Default::default()
-        };
-        let pv = process_view(image, cam, &rig.volume, &rig.floor, &process).unwrap();
+        let pv = process_view(image, cam, &rig.volume, &rig.floor, &explore_process()).unwrap();
         let centre = cam.camera_to_world().unwrap().translation;
         let refined = scanbooth::register::refinement_cloud(&pv.points_world, centre, &options);
         for (cloud, acc) in [(&pv.points_world, &mut raw), (&refined, &mut surf)] {
@@ -818,6 +764,27 @@ fn diagnose_surface_offsets() {
 // ---------------------------------------------------------------------------
 // Option exploration (docs/registration.md, "Closing the bias").
 
+/// `ProcessOptions::default()` with the exploration's process knobs from
+/// the environment (`explore` docs; `MERGE_JUMP` the flying-pixel jump
+/// fraction, `MERGE_FLYJUMPS` its `flying_min_jumps`).
+fn explore_process() -> ProcessOptions {
+    let var = |name: &str| std::env::var(name).ok();
+    let defaults = ProcessOptions::default();
+    ProcessOptions {
+        silhouette_trim_px: var("MERGE_TRIM").map_or(0, |v| v.parse().unwrap()),
+        normal_reach_px: var("MERGE_REACH")
+            .map_or(defaults.normal_reach_px, |v| v.parse().unwrap()),
+        crop_to_volume: var("MERGE_NOCROP").is_none(),
+        floor: var("MERGE_KEEPFLOOR").is_none(),
+        voxel_size: var("MERGE_VOXEL").map_or(defaults.voxel_size, |v| v.parse().unwrap()),
+        max_relative_jump: var("MERGE_JUMP")
+            .map_or(defaults.max_relative_jump, |v| v.parse().unwrap()),
+        flying_min_jumps: var("MERGE_FLYJUMPS")
+            .map_or(defaults.flying_min_jumps, |v| v.parse().unwrap()),
+        ..defaults
+    }
+}
+
 /// `MultiviewOptions::default()` with the JSON object in `$MERGE_OPTIONS`
 /// (if any) merged over it field by field.
 fn explore_options() -> MultiviewOptions {
@@ -851,18 +818,7 @@ fn explore_options() -> MultiviewOptions {
 #[ignore]
 fn explore() {
     let options = explore_options();
-    let process = ProcessOptions {
-        silhouette_trim_px: std::env::var("MERGE_TRIM").map_or(0, |v| v.parse().unwrap()),
-        normal_reach_px: std::env::var("MERGE_REACH")
-            .map_or(scanbooth::depth::DEFAULT_NORMAL_REACH_PX, |v| {
-                v.parse().unwrap()
-            }),
-        crop_to_volume: std::env::var("MERGE_NOCROP").is_err(),
-        floor: std::env::var("MERGE_KEEPFLOOR").is_err(),
-        voxel_size: std::env::var("MERGE_VOXEL").map_or(0.005, |v| v.parse().unwrap()),
-        flying_min_jumps: std::env::var("MERGE_FLYJUMPS").map_or(1, |v| v.parse().unwrap()),
-        ..Default::default()
-    };
+    let process = explore_process();
     let cases =
         std::env::var("MERGE_CASES").unwrap_or_else(|_| "demo0,truth0,demo3,outliers".into());
     let (demo, truth) = session("demo");
@@ -884,12 +840,7 @@ fn explore() {
                 };
                 let fixed = if case == "demo3" { 3 } else { 0 };
                 let out = merge_shot(&start, &imgs, &process, &options, fixed).unwrap();
-                let poses: Vec<RigidTransform> = out
-                    .rig
-                    .cameras
-                    .iter()
-                    .map(|c| c.camera_to_world().unwrap())
-                    .collect();
+                let poses = poses_of(&out.rig);
                 worst(&pose_errors(&poses, &truth, fixed as usize))
             }
             "trueproc" => {
@@ -910,11 +861,7 @@ fn explore() {
             }
             "snaptruth" => {
                 let imgs = images(&demo, &truth);
-                let poses: Vec<RigidTransform> = truth
-                    .cameras
-                    .iter()
-                    .map(|c| c.camera_to_world().unwrap())
-                    .collect();
+                let poses = poses_of(&truth);
                 let poses = floor_snapped(&poses, &truth, &imgs, &process);
                 print_offsets(&poses, &truth, 0);
                 worst(&pose_errors(&poses, &truth, 0))
@@ -924,12 +871,7 @@ fn explore() {
                 let imgs = images(&low, &low_truth);
                 let start = perturb(&low_truth, 12, 3.0, 0.03);
                 let out = merge_shot(&start, &imgs, &process, &options, 0).unwrap();
-                let poses: Vec<RigidTransform> = out
-                    .rig
-                    .cameras
-                    .iter()
-                    .map(|c| c.camera_to_world().unwrap())
-                    .collect();
+                let poses = poses_of(&out.rig);
                 worst(&pose_errors(&poses, &low_truth, 0))
             }
             "outliers" | "missing_only" | "outliers_only" | "clean" => {

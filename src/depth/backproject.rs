@@ -103,6 +103,36 @@ impl BackprojectedView {
         self.pixel_index.is_empty()
     }
 
+    /// A `width`×`height` view (camera 0) with the point `point(u, v)` (m,
+    /// camera frame) at each pixel where it is `Some`, row-major; no pixel
+    /// counted as skipped. For tests that need a hand-made pixel grid.
+    #[cfg(test)]
+    pub(crate) fn from_pixels(
+        width: u32,
+        height: u32,
+        point: impl Fn(u32, u32) -> Option<glam::Vec3>,
+    ) -> BackprojectedView {
+        let (mut positions, mut pixel_index) = (Vec::new(), Vec::new());
+        for v in 0..height {
+            for u in 0..width {
+                if let Some(p) = point(u, v) {
+                    positions.push(p);
+                    pixel_index.push(v * width + u);
+                }
+            }
+        }
+        BackprojectedView {
+            camera: 0,
+            width,
+            height,
+            points_camera: PointCloud::from_positions(positions),
+            pixel_index,
+            skipped_zero: 0,
+            skipped_range: 0,
+            skipped_undistort: 0,
+        }
+    }
+
     /// The pixel `(u, v)` of point `i`.
     pub fn pixel(&self, i: usize) -> Option<(u32, u32)> {
         let k = *self.pixel_index.get(i)?;

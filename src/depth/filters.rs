@@ -116,14 +116,15 @@ pub fn remove_flying_pixels_with(
         .enumerate()
         .map(|(i, &k)| {
             let zi = z(i as u32);
-            let present = neighbours4(&grid, view.width, view.height, k);
-            let present: Vec<u32> = present.iter().flatten().copied().collect();
-            let jumps = present
+            let (mut present, mut jumps) = (0usize, 0usize);
+            for &j in neighbours4(&grid, view.width, view.height, k)
                 .iter()
-                .filter(|&&j| (z(j) - zi).abs() > max_relative_jump * zi)
-                .count();
-            let needed = (min_jumps.max(1) as usize).min(present.len());
-            present.is_empty() || jumps < needed
+                .flatten()
+            {
+                present += 1;
+                jumps += usize::from((z(j) - zi).abs() > max_relative_jump * zi);
+            }
+            present == 0 || jumps < (min_jumps.max(1) as usize).min(present)
         })
         .collect();
     retain_view(view, &keep)
@@ -203,27 +204,9 @@ mod tests {
     /// A 20×20 image with a point (depth `square(u, v)`, m) where it is
     /// `Some`.
     fn view(square: impl Fn(u32, u32) -> Option<f32>) -> BackprojectedView {
-        let (w, h) = (20u32, 20u32);
-        let mut positions = Vec::new();
-        let mut pixel_index = Vec::new();
-        for v in 0..h {
-            for u in 0..w {
-                if let Some(z) = square(u, v) {
-                    positions.push(Vec3::new(u as f32 * 0.003, v as f32 * 0.003, z));
-                    pixel_index.push(v * w + u);
-                }
-            }
-        }
-        BackprojectedView {
-            camera: 0,
-            width: w,
-            height: h,
-            points_camera: PointCloud::from_positions(positions),
-            pixel_index,
-            skipped_zero: 0,
-            skipped_range: 0,
-            skipped_undistort: 0,
-        }
+        BackprojectedView::from_pixels(20, 20, |u, v| {
+            square(u, v).map(|z| Vec3::new(u as f32 * 0.003, v as f32 * 0.003, z))
+        })
     }
 
     /// Trimming 1 px flags exactly the square's outer ring (36 of 100

@@ -101,36 +101,19 @@ pub fn estimate_grid_normals_within(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geom::PointCloud;
     use glam::Vec3;
 
     /// A 12×12 view of the plane `z = 1 + 0.2·x` (camera frame, pinhole with
     /// f = 100 px, centre (6, 6)), with a point where `keep(u, v)`.
     fn tilted_plane(keep: impl Fn(u32, u32) -> bool) -> BackprojectedView {
-        let (w, h) = (12u32, 12u32);
-        let (mut positions, mut pixel_index) = (Vec::new(), Vec::new());
-        for v in 0..h {
-            for u in 0..w {
-                if !keep(u, v) {
-                    continue;
-                }
+        BackprojectedView::from_pixels(12, 12, |u, v| {
+            keep(u, v).then(|| {
                 let (x, y) = ((u as f64 - 6.0) / 100.0, (v as f64 - 6.0) / 100.0);
                 // z = 1 + 0.2·X with X = x·z: z = 1 / (1 − 0.2·x).
                 let z = 1.0 / (1.0 - 0.2 * x);
-                positions.push(Vec3::new((x * z) as f32, (y * z) as f32, z as f32));
-                pixel_index.push(v * w + u);
-            }
-        }
-        BackprojectedView {
-            camera: 0,
-            width: w,
-            height: h,
-            points_camera: PointCloud::from_positions(positions),
-            pixel_index,
-            skipped_zero: 0,
-            skipped_range: 0,
-            skipped_undistort: 0,
-        }
+                Vec3::new((x * z) as f32, (y * z) as f32, z as f32)
+            })
+        })
     }
 
     /// Every other column missing: the 4-neighbour rule drops every point

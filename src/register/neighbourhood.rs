@@ -71,12 +71,11 @@ fn cell(p: Vec3, inv: f32) -> Option<[i32; 3]> {
 /// `radius` (m) (module docs); `None` for a non-finite point, and for every
 /// point when `radius` is not positive and finite. Parallel over cells.
 pub(crate) fn neighbourhood_moments(points: &[Vec3], radius: f64) -> Vec<Option<Moments>> {
-    map_candidates(points, radius, |p, candidates, r_sq| {
+    map_candidates(points, radius, |_, p, candidates, r_sq| {
         let pd = p.as_dvec3();
         let mut m = Moments::default();
         for &q in candidates {
-            let d = q - p;
-            if d.x * d.x + d.y * d.y + d.z * d.z <= r_sq {
+            if within(p, q, r_sq) {
                 // The offset in f64 from the f32 coordinates (their f32
                 // difference would round).
                 let d = q.as_dvec3() - pd;
@@ -104,33 +103,27 @@ where
     T: Send + Clone,
     F: Fn(usize, Vec3, &[Vec3]) -> T + Sync,
 {
-    map_candidates_indexed(points, radius, |i, p, candidates, r_sq| {
+    map_candidates(points, radius, |i, p, candidates, r_sq| {
         let hits: Vec<Vec3> = candidates
             .iter()
             .copied()
-            .filter(|&q| {
-                let d = q - p;
-                d.x * d.x + d.y * d.y + d.z * d.z <= r_sq
-            })
+            .filter(|&q| within(p, q, r_sq))
             .collect();
         f(i, p, &hits)
     })
 }
 
-/// `per_point(p, candidates, r²)` for every finite point `p` of `points`,
-/// `candidates` the points of the 27 grid cells around `p`'s (a superset
-/// of its neighbours within `radius`; the caller applies the f32 distance
-/// test against `r²`, module docs).
-fn map_candidates<T, F>(points: &[Vec3], radius: f64, per_point: F) -> Vec<Option<T>>
-where
-    T: Send + Clone,
-    F: Fn(Vec3, &[Vec3], f32) -> T + Sync,
-{
-    map_candidates_indexed(points, radius, |_, p, c, r_sq| per_point(p, c, r_sq))
+/// The neighbour test (module docs): `|q − p|² ≤ r²` in f32.
+fn within(p: Vec3, q: Vec3, r_sq: f32) -> bool {
+    let d = q - p;
+    d.x * d.x + d.y * d.y + d.z * d.z <= r_sq
 }
 
-/// [`map_candidates`] with the point's index passed to `per_point`.
-fn map_candidates_indexed<T, F>(points: &[Vec3], radius: f64, per_point: F) -> Vec<Option<T>>
+/// `per_point(i, p, candidates, r²)` for every finite point `p =
+/// points[i]`, `candidates` the points of the 27 grid cells around `p`'s (a
+/// superset of its neighbours within `radius`; the caller applies the f32
+/// distance test against `r²`, module docs).
+fn map_candidates<T, F>(points: &[Vec3], radius: f64, per_point: F) -> Vec<Option<T>>
 where
     T: Send + Clone,
     F: Fn(usize, Vec3, &[Vec3], f32) -> T + Sync,
