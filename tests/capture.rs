@@ -71,6 +71,16 @@ fn replay_all(dir: &Path) -> Vec<(u16, Vec<u64>)> {
     out
 }
 
+/// The shots of `session`'s manifest that list a frame of `camera`.
+fn frames_listed(session: &Session, camera: u16) -> usize {
+    session
+        .manifest()
+        .shots
+        .iter()
+        .filter(|s| s.frames.iter().any(|f| f.camera == camera))
+        .count()
+}
+
 #[test]
 fn six_cameras_at_30_fps_for_5_s_persist_every_frame() {
     let _one = serial();
@@ -160,12 +170,7 @@ fn six_cameras_at_30_fps_for_5_s_persist_every_frame() {
         }
     }
     for (camera, stamps) in replay_all(&dir) {
-        let listed = session
-            .manifest()
-            .shots
-            .iter()
-            .filter(|s| s.frames.iter().any(|f| f.camera == camera))
-            .count();
+        let listed = frames_listed(&session, camera);
         assert_eq!(stamps.len(), listed, "camera {camera}");
         assert!(
             stamps.windows(2).all(|w| w[0] < w[1]),
@@ -290,13 +295,11 @@ fn sigkill_mid_capture_leaves_a_valid_replayable_session_and_merge_works() {
         let listed = session.shot_count();
         // Every listed frame reads back (CRC-checked) through a replay.
         for (camera, stamps) in replay_all(&dir) {
-            let frames = session
-                .manifest()
-                .shots
-                .iter()
-                .filter(|s| s.frames.iter().any(|f| f.camera == camera))
-                .count();
-            assert_eq!(stamps.len(), frames, "camera {camera}");
+            assert_eq!(
+                stamps.len(),
+                frames_listed(&session, camera),
+                "camera {camera}"
+            );
         }
         if k == 2 {
             assert!(listed > 0, "nothing persisted in 2.4 s");

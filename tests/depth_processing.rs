@@ -120,6 +120,18 @@ fn grid_normals_of_a_sphere_are_radial() {
 }
 
 /// A 40×30 px camera at the world origin looking along +Z.
+/// A 40×30 depth image (mm) of a vertical step: columns 0-19 at `left`,
+/// 20-39 at `right`.
+fn step_image(left: u16, right: u16) -> DepthImage {
+    DepthImage {
+        width: 40,
+        height: 30,
+        data: (0..30 * 40)
+            .map(|k| if k % 40 < 20 { left } else { right })
+            .collect(),
+    }
+}
+
 fn small_camera() -> Camera {
     Camera {
         id: 7,
@@ -155,15 +167,8 @@ fn small_camera() -> Camera {
 #[test]
 fn flying_pixels_with_two_jumps_keep_a_clean_edge_and_drop_a_mixed_return() {
     let cam = small_camera();
-    let mut data: Vec<u16> = (0..30 * 40)
-        .map(|k| if k % 40 < 20 { 1000 } else { 1500 })
-        .collect();
-    data[10 * 40 + 20] = 1250;
-    let image = DepthImage {
-        width: 40,
-        height: 30,
-        data,
-    };
+    let mut image = step_image(1000, 1500);
+    image.data[10 * 40 + 20] = 1250;
     let mut strict = backproject(&image, &cam).unwrap();
     assert_eq!(remove_flying_pixels(&mut strict, 0.03), 61);
     let mut view = backproject(&image, &cam).unwrap();
@@ -185,15 +190,8 @@ fn flying_pixels_are_exactly_the_step_edge() {
     // Left half at 1.0 m, right half at 1.5 m: a 50 % jump between columns
     // 19 and 20; inside each half the depth is constant. One hole at (5, 5)
     // must not count as a jump.
-    let mut data: Vec<u16> = (0..30 * 40)
-        .map(|k| if k % 40 < 20 { 1000 } else { 1500 })
-        .collect();
-    data[5 * 40 + 5] = 0;
-    let image = DepthImage {
-        width: 40,
-        height: 30,
-        data,
-    };
+    let mut image = step_image(1000, 1500);
+    image.data[5 * 40 + 5] = 0;
     let mut view = backproject(&image, &cam).unwrap();
     assert_eq!(view.len(), 1199);
     let removed = remove_flying_pixels(&mut view, 0.03);
@@ -205,14 +203,7 @@ fn flying_pixels_are_exactly_the_step_edge() {
     }
     assert_eq!(view.points_camera.camera_ids.as_ref().unwrap().len(), 1139);
     // A 2.9 % jump (1000 → 1029 mm) stays below the threshold.
-    let data: Vec<u16> = (0..30 * 40)
-        .map(|k| if k % 40 < 20 { 1000 } else { 1029 })
-        .collect();
-    let image = DepthImage {
-        width: 40,
-        height: 30,
-        data,
-    };
+    let image = step_image(1000, 1029);
     let mut view = backproject(&image, &cam).unwrap();
     assert_eq!(remove_flying_pixels(&mut view, 0.03), 0);
 }
