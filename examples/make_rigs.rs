@@ -1,15 +1,18 @@
-//! Regenerates the shipped rig files from `scanbooth::calib::booth::booth6`:
+//! Regenerates the shipped rig files from the built-in rigs
+//! (`scanbooth::calib::builtin`: booth6 and ring6 with their low-resolution
+//! variants):
 //!
 //! ```text
 //! cargo run --example make_rigs -- calib/
 //! ```
 //!
-//! writes `calib/booth6.json`, `calib/booth6-320x240.json` and
-//! `calib/booth6-160x120.json` (atomically). The test
+//! writes `calib/booth6.json`, `calib/booth6-320x240.json`,
+//! `calib/booth6-160x120.json`, `calib/ring6.json`, `calib/ring6-320x288.json`
+//! and `calib/ring6-160x144.json` (atomically). The test
 //! `shipped_rig_files_equal_generator` in `tests/calib.rs` fails if the
 //! committed files and the generator drift apart.
 
-use scanbooth::calib::booth::shipped_rigs;
+use scanbooth::calib::builtin::shipped_rigs;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -25,7 +28,7 @@ fn main() -> ExitCode {
         return ExitCode::from(2);
     }
     for (name, rig) in shipped_rigs() {
-        let path = dir.join(name);
+        let path = dir.join(&name);
         if let Err(e) = rig.save(&path) {
             eprintln!("error: {e}");
             return ExitCode::from(1);

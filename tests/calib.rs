@@ -6,6 +6,7 @@ use common::SplitMix;
 use common::realdata;
 use glam::DVec3;
 use scanbooth::calib::booth::{SHIPPED_RIGS, booth6};
+use scanbooth::calib::builtin::{BUILTIN_RIGS, resolve_rig};
 use scanbooth::calib::open3d::{parse_pinhole_intrinsic, read_pinhole_intrinsic};
 use scanbooth::calib::{
     CalibError, CalibProblem, Camera, Distortion, ExtrinsicError, ProblemKind, Rig,
@@ -25,6 +26,51 @@ fn problems_of(rig: &Rig) -> Vec<(ProblemKind, Option<u16>, String)> {
 }
 
 // ---------------------------------------------------------------- shipped rigs
+
+#[test]
+fn every_builtin_rig_has_its_file_in_calib() {
+    for b in &BUILTIN_RIGS {
+        let path = repo("calib").join(b.file_name());
+        let text = std::fs::read_to_string(&path).unwrap_or_else(|e| {
+            panic!(
+                "{}: {e}: run `cargo run --example make_rigs -- calib/`",
+                path.display()
+            )
+        });
+        assert_eq!(
+            text,
+            b.rig().to_json_pretty().unwrap(),
+            "{}: bytes differ from the generator",
+            b.name
+        );
+        // By name and by path: the same rig.
+        assert_eq!(resolve_rig(Path::new(b.name)).unwrap(), b.rig());
+        assert_eq!(resolve_rig(&path).unwrap(), b.rig());
+    }
+}
+
+#[test]
+fn every_ring6_camera_covers_a_person_of_2_1_m_floor_to_crown() {
+    // A body on the booth axis: radius 0.22 m, 2.1 m tall (the accuracy
+    // benchmark's tallest), plus the toes 0.25 m in front of the axis.
+    let mut person = cylinder_points(0.22, 2.1);
+    person.push(DVec3::new(0.0, 0.0, 0.25));
+    for b in BUILTIN_RIGS.iter().filter(|b| b.name.starts_with("ring6")) {
+        let rig = b.rig();
+        for cam in &rig.cameras {
+            let t = cam.camera_to_world().unwrap().inverse();
+            // The near side of the body (what the camera sees) at every height.
+            let c = cam.camera_to_world().unwrap().translation;
+            let towards = DVec3::new(c.x, 0.0, c.z).normalize();
+            for &p in &person {
+                if (p - DVec3::new(0.0, p.y, 0.0)).dot(towards) < 0.1 {
+                    continue;
+                }
+                assert!(sees(cam, &t, p), "{}: camera {} misses {p}", b.name, cam.id);
+            }
+        }
+    }
+}
 
 #[test]
 fn shipped_rig_files_equal_generator() {

@@ -161,6 +161,7 @@ fn test_pose() -> PoseParams {
         head_twist: 10.0,
         head_tilt: 5.0,
         head_nod: -6.0,
+        ..Default::default()
     }
 }
 

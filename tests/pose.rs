@@ -96,6 +96,15 @@ fn actions_move_the_body_as_named_on_both_rigs() {
                 "hip abduction {side}: {rest_foot} -> {f}"
             );
             let mut p = PoseParams::default();
+            p.hip_flexion[side] = 20.0;
+            let f = head_after(&skel, &p, feet[side]);
+            assert!(
+                f.z > rest_foot.z + 0.15 && f.y > rest_foot.y + 0.02,
+                "hip flexion {side} swings the foot forward: {rest_foot} -> {f}"
+            );
+            let other = feet[1 - side];
+            assert!((head_after(&skel, &p, other) - bone_head(&skel, other)).length() < 1e-9);
+            let mut p = PoseParams::default();
             p.knee_flexion[side] = 30.0;
             let f = head_after(&skel, &p, feet[side]);
             assert!(
@@ -103,6 +112,25 @@ fn actions_move_the_body_as_named_on_both_rigs() {
                 "knee flexion {side} moves the foot back: {rest_foot} -> {f}"
             );
         }
+        // The body turn: 90° to the left turns the left hand (at +X) to −Z
+        // about the vertical, and keeps every height.
+        let p = PoseParams {
+            body_turn: 90.0,
+            ..Default::default()
+        };
+        let hand = bone_head(&skel, hands[0]);
+        let turned = head_after(&skel, &p, hands[0]);
+        let root = skel
+            .bones
+            .iter()
+            .find(|b| b.parent.is_none())
+            .map(|b| b.head)
+            .unwrap();
+        let (rel, rel_t) = (hand - root, turned - root);
+        assert!(
+            (rel_t - DVec3::new(rel.z, rel.y, -rel.x)).length() < 1e-9,
+            "body turn: {hand} -> {turned}"
+        );
         let rest_head = bone_head(&skel, head);
         let p = PoseParams {
             torso_lean: 10.0,

@@ -18,9 +18,12 @@
 //! MakeHuman rigs).
 //!
 //! Sign conventions (positive values): abduction raises the arm / spreads the
-//! leg sideways; flexion swings the arm forward and bends the elbow or knee;
-//! twist turns the torso or head to the body's left; tilt leans it to the
-//! body's left; lean / nod bends it forward.
+//! leg sideways; flexion swings the arm or leg forward and bends the elbow or
+//! knee; twist turns the torso or head to the body's left; tilt leans it to
+//! the body's left; lean / nod bends it forward; `body_turn` turns the whole
+//! body about the vertical through its root joint (the pelvis) to its left,
+//! i.e. counter-clockwise seen from above: a customer facing the booth's front
+//! (+Z) and turned by 90° faces +X.
 
 use super::assets::{Assets, BodyError};
 use super::rig::RigFile;
@@ -47,6 +50,9 @@ pub struct PoseParams {
     pub elbow_flexion: [f64; 2],
     /// Leg spread sideways (+).
     pub hip_abduction: [f64; 2],
+    /// Leg swung forward (+) or back (−) at the hip: a step.
+    #[serde(skip_serializing_if = "is_zero_pair")]
+    pub hip_flexion: [f64; 2],
     /// Knee bend (+).
     pub knee_flexion: [f64; 2],
     /// Torso turned to the body's left (+), spread over the spine.
@@ -61,6 +67,20 @@ pub struct PoseParams {
     pub head_tilt: f64,
     /// Head nodded forward (+).
     pub head_nod: f64,
+    /// The whole body turned about the vertical to its left (+), away from
+    /// the booth's front.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub body_turn: f64,
+}
+
+// Fields added after the first records were written are left out when zero,
+// so the records of poses without them keep their bytes.
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+fn is_zero_pair(v: &[f64; 2]) -> bool {
+    v[0] == 0.0 && v[1] == 0.0
 }
 
 /// How an action turns a bone.
@@ -118,6 +138,21 @@ const HIP_R: Action = Action {
     cmu_mb: &["RightUpLeg"],
     default: &["upperleg01.R"],
     axis: Axis::Body(DVec3::NEG_Z),
+};
+const HIP_FLEX_L: Action = Action {
+    cmu_mb: &["LeftUpLeg"],
+    default: &["upperleg01.L"],
+    axis: Axis::Body(DVec3::NEG_X),
+};
+const HIP_FLEX_R: Action = Action {
+    cmu_mb: &["RightUpLeg"],
+    default: &["upperleg01.R"],
+    axis: Axis::Body(DVec3::NEG_X),
+};
+const BODY_TURN: Action = Action {
+    cmu_mb: &["Hips"],
+    default: &["root"],
+    axis: Axis::Body(DVec3::Y),
 };
 const KNEE_L: Action = Action {
     cmu_mb: &["LeftLeg"],
@@ -193,6 +228,8 @@ impl PoseParams {
             ("elbow_flexion[1]", self.elbow_flexion[1]),
             ("hip_abduction[0]", self.hip_abduction[0]),
             ("hip_abduction[1]", self.hip_abduction[1]),
+            ("hip_flexion[0]", self.hip_flexion[0]),
+            ("hip_flexion[1]", self.hip_flexion[1]),
             ("knee_flexion[0]", self.knee_flexion[0]),
             ("knee_flexion[1]", self.knee_flexion[1]),
             ("torso_twist", self.torso_twist),
@@ -201,6 +238,7 @@ impl PoseParams {
             ("head_twist", self.head_twist),
             ("head_tilt", self.head_tilt),
             ("head_nod", self.head_nod),
+            ("body_turn", self.body_turn),
         ]
     }
 
@@ -219,7 +257,10 @@ impl PoseParams {
             });
         }
         let mut pose = Pose::rest(skeleton.len());
-        let actions: [(Action, f64); 16] = [
+        // The body turn first: it turns the root, every other action is
+        // about axes of the (turned) body.
+        let actions: [(Action, f64); 19] = [
+            (BODY_TURN, self.body_turn),
             (ARM_L, self.arm_abduction[0]),
             (ARM_R, self.arm_abduction[1]),
             (ARM_FLEX_L, self.arm_flexion[0]),
@@ -228,6 +269,8 @@ impl PoseParams {
             (ELBOW_R, self.elbow_flexion[1]),
             (HIP_L, self.hip_abduction[0]),
             (HIP_R, self.hip_abduction[1]),
+            (HIP_FLEX_L, self.hip_flexion[0]),
+            (HIP_FLEX_R, self.hip_flexion[1]),
             (KNEE_L, self.knee_flexion[0]),
             (KNEE_R, self.knee_flexion[1]),
             (chain(SPINE_CMU, SPINE_DEFAULT, DVec3::Y), self.torso_twist),
@@ -341,6 +384,7 @@ impl PoseVariation {
             head_twist: normal(self.head_sd),
             head_tilt: normal(self.head_sd),
             head_nod: normal(self.head_sd),
+            ..PoseParams::default()
         }
     }
 

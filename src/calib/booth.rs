@@ -39,21 +39,13 @@ pub const KINECT_WIDTH: u32 = 640;
 /// Native height of the Kinect-class sensor (px).
 pub const KINECT_HEIGHT: u32 = 480;
 
-/// The resolutions of the shipped rig files and their file names in `calib/`.
+/// The resolutions of the shipped `booth6` rig files and their file names in
+/// `calib/` (every built-in rig: [`super::builtin`]).
 pub const SHIPPED_RIGS: [(&str, u32, u32); 3] = [
     ("booth6.json", 640, 480),
     ("booth6-320x240.json", 320, 240),
     ("booth6-160x120.json", 160, 120),
 ];
-
-/// The shipped rigs: `(file name, rig)` for each entry of [`SHIPPED_RIGS`].
-/// `cargo run --example make_rigs -- calib/` writes them.
-pub fn shipped_rigs() -> Vec<(&'static str, Rig)> {
-    SHIPPED_RIGS
-        .iter()
-        .map(|&(name, w, h)| (name, booth6(w, h)))
-        .collect()
-}
 
 /// The Kinect v1 sensor model used by the default booth (DESIGN.md §4.3):
 /// axial noise σ(z) = 1.2 mm + 1.9 mm/m²·(z − 0.4 m)² (Nguyen et al. 2012),
@@ -120,7 +112,12 @@ pub fn booth6(width: u32, height: u32) -> Rig {
                 depth_scale: 1000.0,
                 depth_min: 0.4,
                 depth_max: 4.0,
-                camera_to_world: tower_camera_to_world(azimuth_deg, height_m, pitch_deg),
+                camera_to_world: tower_camera_to_world(
+                    azimuth_deg,
+                    TOWER_RADIUS_M,
+                    height_m,
+                    pitch_deg,
+                ),
                 sensor: kinect_v1_sensor(),
             });
         }
@@ -146,12 +143,18 @@ pub fn booth6(width: u32, height: u32) -> Rig {
 }
 
 /// `camera_to_world` (row-major) of a portrait camera on a tower at
-/// `azimuth_deg`, `height_m` above the floor, looking at the booth axis and
-/// pitched down by `pitch_deg`.
-fn tower_camera_to_world(azimuth_deg: f64, height_m: f64, pitch_deg: f64) -> [[f64; 4]; 4] {
+/// `azimuth_deg`, `radius_m` from the booth axis and `height_m` above the
+/// floor, looking at the booth axis and pitched down by `pitch_deg` (negative:
+/// up).
+pub(super) fn tower_camera_to_world(
+    azimuth_deg: f64,
+    radius_m: f64,
+    height_m: f64,
+    pitch_deg: f64,
+) -> [[f64; 4]; 4] {
     let (sin_a, cos_a) = azimuth_deg.to_radians().sin_cos();
     let (sin_p, cos_p) = pitch_deg.to_radians().sin_cos();
-    let centre = DVec3::new(TOWER_RADIUS_M * sin_a, height_m, TOWER_RADIUS_M * cos_a);
+    let centre = DVec3::new(radius_m * sin_a, height_m, radius_m * cos_a);
     let towards_axis = DVec3::new(-sin_a, 0.0, -cos_a);
     // Optical axis: horizontal towards the axis, pitched down.
     let z_axis = towards_axis * cos_p - DVec3::Y * sin_p;

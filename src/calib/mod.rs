@@ -8,7 +8,10 @@
 //!   [`Rig::save`] writes atomically.
 //! - [`open3d`] imports one camera's intrinsics from Open3D's
 //!   `PinholeCameraIntrinsic` JSON.
-//! - [`booth`] builds the default six-camera booth and the shipped rig files.
+//! - [`booth`] builds the default six-camera booth, [`ring`] the second
+//!   (time-of-flight) booth; [`builtin`] names them and their low-resolution
+//!   variants (`--rig booth6`, `--rig ring6-320x288`) and writes the shipped
+//!   rig files.
 //!
 //! Units: metres, pixels, degrees where a field name ends in `_deg`. Frames:
 //! world = booth floor, origin at the booth centre, +Y up, right-handed;
@@ -25,9 +28,11 @@
 //! ```
 
 pub mod booth;
+pub mod builtin;
 mod error;
 mod file;
 pub mod open3d;
+pub mod ring;
 mod validate;
 
 pub use error::{CalibError, CalibProblem, ProblemKind};

@@ -197,39 +197,13 @@ enum Command {
         #[command(subcommand)]
         command: SynthCommand,
     },
-    /// The paper's evaluation (needs the MakeHuman assets): generalization,
-    /// variance, pose invariance, clustering; CSV + JSON + PNG in --out.
-    /// Takes minutes; progress on stderr.
+    /// Evaluation (needs the MakeHuman assets): the booth's accuracy on
+    /// people outside the model's span (`eval accuracy`), and the paper's
+    /// model evaluation (generalization, variance, pose invariance,
+    /// clustering). CSV + JSON + PNG in --out; progress on stderr.
     Eval {
-        /// Which evaluation.
-        #[arg(value_enum)]
-        what: eval::EvalWhat,
-        /// A folder of instance meshes (PLY, template topology: the output
-        /// of `register --batch` or `synth population`) instead of a
-        /// generated population.
-        #[arg(long, conflicts_with = "count")]
-        data: Option<PathBuf>,
-        /// Population seed (generated data, pose invariance) and fold seed.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Size of the generated population.
-        #[arg(long, default_value_t = 100)]
-        count: usize,
-        /// Output folder (created).
-        #[arg(long)]
-        out: PathBuf,
-        /// Cross-validation folds.
-        #[arg(long, default_value_t = 3)]
-        folds: usize,
-        /// Largest number of eigenvectors of the generalization curves.
-        #[arg(long, default_value_t = 60)]
-        max_components: usize,
-        /// Clusters (sizes) along the first eigenvector.
-        #[arg(long, default_value_t = 5)]
-        clusters: usize,
-        /// The person of the pose-invariance experiment.
-        #[arg(long, default_value_t = 0)]
-        person: usize,
+        #[command(subcommand)]
+        command: eval::EvalCommand,
     },
     /// Statistical body models: build one from registered meshes, show a
     /// model file, synthesise a body.
@@ -564,27 +538,7 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
             refine,
             json,
         } => replay::fit(&cloud, &out, &model, refine, json),
-        Command::Eval {
-            what,
-            data,
-            seed,
-            count,
-            out,
-            folds,
-            max_components,
-            clusters,
-            person,
-        } => eval::run(&eval::EvalArgs {
-            what,
-            data,
-            seed,
-            count,
-            out,
-            folds,
-            max_components,
-            clusters,
-            person,
-        }),
+        Command::Eval { command } => eval::run(command),
         Command::Synth { command } => match command {
             SynthCommand::Population {
                 count,

@@ -10,12 +10,16 @@
 //!   posed with the paper's relaxed-pose variation);
 //! - [`generalization`], [`variance`], [`pose_invariance`], [`clustering`]:
 //!   one evaluation each, returning a serialisable report;
-//! - [`output`]: CSV / JSON writing; [`plot`]: the PNG plots.
+//! - [`output`]: CSV / JSON writing; [`plot`]: the PNG plots;
+//! - [`accuracy`]: the product's accuracy benchmark on the evaluation
+//!   population (`scanbooth eval accuracy`), replaying synthetic sessions
+//!   through the booth's own code path.
 //!
 //! Units: metres in the library's meshes and features; the reports give
 //! distances in millimetres (`_mm`) and variances in m² (`_m2`) or mm²
 //! (`_mm2`), as their field names say.
 
+pub mod accuracy;
 pub mod clustering;
 pub mod context;
 pub mod data;
@@ -84,6 +88,9 @@ pub enum EvalError {
         /// What was expected and found.
         reason: String,
     },
+    /// Recording a benchmark session failed.
+    #[error(transparent)]
+    Scan(#[from] crate::synth::scan::ScanError),
     /// Drawing a plot failed.
     #[error("plot {name}: {reason}")]
     Plot {
@@ -104,6 +111,7 @@ impl Classify for EvalError {
             EvalError::Pca(e) => e.class(),
             EvalError::Measure(e) => e.class(),
             EvalError::Ply(e) => e.class(),
+            EvalError::Scan(e) => e.class(),
             EvalError::BadData { .. } => ErrorClass::BadInput,
             EvalError::Io { .. } | EvalError::Plot { .. } => ErrorClass::Runtime,
         }

@@ -35,7 +35,7 @@ pub enum Mark {
 /// One series of a chart.
 #[derive(Debug, Clone)]
 pub struct Series {
-    /// Legend name.
+    /// Legend name (empty: no legend entry).
     pub name: String,
     /// (x, y) points.
     pub points: Vec<(f64, f64)>,
@@ -190,7 +190,7 @@ pub fn render_rgb(chart: &Chart, text: bool) -> Result<Vec<u8>, EvalError> {
                 let a = ctx
                     .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
                     .map_err(|e| fail(&e))?;
-                if text {
+                if text && !s.name.is_empty() {
                     a.label(s.name.as_str()).legend(move |(x, y)| {
                         PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
                     });
@@ -206,7 +206,7 @@ pub fn render_rgb(chart: &Chart, text: bool) -> Result<Vec<u8>, EvalError> {
                             .collect::<Vec<_>>(),
                     )
                     .map_err(|e| fail(&e))?;
-                if text && !legend_drawn {
+                if text && !legend_drawn && !s.name.is_empty() {
                     a.label(s.name.as_str())
                         .legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()));
                 }

@@ -98,6 +98,21 @@ impl TriMesh {
             .sum()
     }
 
+    /// Signed volume enclosed by the triangles (m³), by the divergence
+    /// theorem: `Σ a·(b × c) / 6` over the triangles, accumulated in f64.
+    /// Positive for a closed mesh with outward (counter-clockwise seen from
+    /// outside) triangles; meaningless for an open one. Invalid indices are
+    /// skipped.
+    pub fn enclosed_volume(&self) -> f64 {
+        self.triangles
+            .iter()
+            .filter_map(|t| {
+                let [a, b, c] = t.map(|i| self.positions.get(i as usize).map(|p| p.as_dvec3()));
+                Some(a?.dot(b?.cross(c?)) / 6.0)
+            })
+            .sum()
+    }
+
     /// Applies a rigid transform to positions and normals, in place.
     pub fn transform(&mut self, t: &RigidTransform) {
         for p in &mut self.positions {
@@ -130,6 +145,36 @@ mod tests {
         for n in m.vertex_normals() {
             assert!((n - Vec3::Z).length() < 1e-6);
         }
+    }
+
+    #[test]
+    fn volume_of_a_unit_cube_is_one_wherever_it_stands() {
+        // 8 corners, 12 outward triangles.
+        let p: Vec<Vec3> = (0..8)
+            .map(|i| Vec3::new((i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32))
+            .collect();
+        let t = vec![
+            [0, 2, 1],
+            [1, 2, 3], // z = 0, facing −Z
+            [4, 5, 6],
+            [5, 7, 6], // z = 1
+            [0, 1, 4],
+            [1, 5, 4], // y = 0
+            [2, 6, 3],
+            [3, 6, 7], // y = 1
+            [0, 4, 2],
+            [2, 4, 6], // x = 0
+            [1, 3, 5],
+            [3, 7, 5], // x = 1
+        ];
+        let mut cube = TriMesh::new(p, t);
+        assert!((cube.enclosed_volume() - 1.0).abs() < 1e-12);
+        for v in &mut cube.positions {
+            *v += Vec3::new(3.0, -2.0, 5.0);
+        }
+        assert!((cube.enclosed_volume() - 1.0).abs() < 1e-6);
+        cube.triangles.iter_mut().for_each(|t| t.swap(1, 2));
+        assert!((cube.enclosed_volume() + 1.0).abs() < 1e-6);
     }
 
     #[test]

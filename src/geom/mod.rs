@@ -1,5 +1,5 @@
-//! Geometry: point clouds, triangle meshes, rigid transforms, bounding boxes
-//! and a kd-tree over kiddo.
+//! Geometry: point clouds, triangle meshes, rigid transforms, bounding boxes,
+//! a kd-tree over kiddo and closed-form rigid alignment ([`align`]).
 //!
 //! Positions are `glam::Vec3` in metres (f32: enough for a 3 m booth at
 //! sub-micrometre resolution, and SIMD-friendly for per-point loops). Rigid
@@ -8,6 +8,7 @@
 //! [`convert`] only.
 
 mod aabb;
+pub mod align;
 mod cloud;
 pub mod convert;
 mod kdtree;

@@ -7,9 +7,12 @@
 //!   dropout, flying pixels) with a seed;
 //! - [`people`] makes posed synthetic adults (ground truth posed by the
 //!   163-bone rig with DQS);
-//! - [`scan`] records them as sessions with the ground truth beside them.
+//! - [`scan`] records them as sessions with the ground truth beside them;
+//! - [`evaluation`] draws the accuracy benchmark's population, which lies
+//!   outside the body model's span by construction.
 
 pub mod analytic;
+pub mod evaluation;
 pub mod fixtures;
 pub mod people;
 pub mod raster;

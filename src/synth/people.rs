@@ -105,6 +105,16 @@ impl PeopleGenerator {
         &self.shaper
     }
 
+    /// The ground-truth rig (MakeHuman's 163-bone `default`).
+    pub fn truth_rig(&self) -> &Poser {
+        &self.truth_rig
+    }
+
+    /// The model's rig (MakeHuman's 31-bone `cmu_mb`).
+    pub fn model_rig(&self) -> &Poser {
+        &self.model_rig
+    }
+
     /// Person `index` of the population, in pose `pose` (`None`: the
     /// relaxed pose drawn from the population seed and the index,
     /// [`PeopleGenerator::population_pose_seed`]).
@@ -140,8 +150,20 @@ impl PeopleGenerator {
         person: Person,
         pose: PoseParams,
     ) -> Result<SyntheticPerson, PoseError> {
+        let full = self.shaper.shape(&person.shape)?;
+        self.pose_shaped(person, full, pose)
+    }
+
+    /// Grounds and poses an already shaped full mesh (`full`, the template's
+    /// full vertex order, rest pose, m) of `person`: the canonical body, its
+    /// cmu_mb joints and the body posed by the ground-truth rig with DQS.
+    pub fn pose_shaped(
+        &self,
+        person: Person,
+        mut full: Vec<Vec3>,
+        pose: PoseParams,
+    ) -> Result<SyntheticPerson, PoseError> {
         let template = self.shaper.template();
-        let mut full = self.shaper.shape(&person.shape)?;
         template.ground(&mut full)?;
         let canonical = template.body_mesh(&full)?;
         let skeleton = self.model_rig.skeleton(template, &full)?;
