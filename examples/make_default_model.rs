@@ -1,77 +1,70 @@
-//! Regenerates the committed default model `models/default.sbmodel` with the
+//! Builds the committed default model `models/default.sbmodel` with the
 //! project's own pipeline (models/README.md has the figures of the last run):
 //!
-//! 1. `--count` synthetic adults (default 100) of population seed `--seed`
-//!    (default 20_270_101, disjoint from the fixtures' 20_261_213 and the
-//!    regressors' 1 and 5), posed in their relaxed pose by the 163-bone
-//!    ground-truth rig with DQS (`synth::people`);
-//! 2. a synthetic scan of each: 50,000 points sampled uniformly on the posed
-//!    skin with 1.5 mm Gaussian noise and the triangles' normals
-//!    (`register::larap::eval::sample_surface`, seed = person index) — not the
-//!    booth's simulated session (six depth renders + merge), which costs
-//!    several seconds more per person on this machine;
-//! 3. every scan registered with LARAP (`register_batch`, articulated start,
-//!    `registration_options()`), per-vertex error against the ground truth;
-//!    with `--landmarks`, also landmark pairs at the template's anatomical
-//!    landmarks (`register::larap::landmarks`: finger tips, wrists, elbows,
-//!    knees, heels, head top…), written as `NAME.landmarks.json` beside each
-//!    scan — on a synthetic scan the operator's click is emulated as the
-//!    scan point nearest the truth's landmark vertex (`pairs_on_scan`);
-//! 4. `Model::build` with the local encoding (offsets carried), the component
-//!    count chosen as the largest that keeps the file ≤ 9.5 MB (`--components`
-//!    overrides), written atomically to `--out` (default
-//!    `models/default.sbmodel`).
+//! 1. `--count` bodies (default 3,000) of the training population of `--seed`
+//!    (default 20,270,101; `scanbooth::synth::training`): survey statures and
+//!    BMIs, symmetric MakeHuman detail modifiers, relaxed and upright booth
+//!    poses, posed by the 163-bone ground-truth rig with DQS;
+//! 2. `Model::build` with the local encoding (bone offsets carried), keeping
+//!    `--max-components` components (default 150; randomised PCA above 2,000
+//!    bodies);
+//! 3. the generalization of the model on the evaluation population
+//!    (`scanbooth::synth::evaluation`, band standard, seed 1, the first
+//!    `--eval-count` people, default 60, and band extreme, the first
+//!    `--eval-count / 3`): each truth encoded, projected on the first M
+//!    components and decoded in its own frames, mean per-vertex error, for M
+//!    from 5 to the maximum — the best any fit can do with M components —
+//!    beside the same curve of `--compare MODEL` (default: the model embedded
+//!    in this build, i.e. the one being replaced);
+//! 4. M chosen from that curve: the smallest M after which 10 more components
+//!    gain less than `--knee-mm` (default 0.03 mm) on the standard band
+//!    (`--components M` overrides); the model cut to M components, stored as
+//!    `--storage` (default `f16`: half the bytes; bodies within ±3 SD move by
+//!    0.009 mm mean, 0.05 mm at most;
+//!    `scanbooth::model::storage`) is written atomically to `--out` (default `models/default.sbmodel`), the curve as
+//!    `WORK/generalization.{json,csv,png}`.
 //!
 //! ```text
 //! cargo run --release --example make_default_model -- [--count N] [--seed S]
-//!     [--components M] [--work DIR] [--out FILE]
-//!     [--landmarks] [--landmark-weight W] [--cell H] [--split-components]
-//!     [--from-truth] [--register-only] [--floor-of MODEL] [--evaluate MODEL]
+//!     [--max-components K] [--components M] [--knee-mm X] [--eval-count E]
+//!     [--storage f16|f32] [--compare MODEL] [--work DIR] [--out FILE]
+//! cargo run --release --example make_default_model -- --evaluate MODEL [--work DIR]
 //! ```
 //!
-//! The diagnostic options: `--landmarks` (measured, not adopted for the
-//! committed file: models/README.md),
-//! `--landmark-weight` / `--cell` / `--split-components` (LARAP options
-//! beside `registration_options()`), `--from-truth` (build from the
-//! generated meshes themselves, no scan or registration: the comparison
-//! model of docs/model.md), `--register-only` (stop after the registration
-//! figures), `--floor-of MODEL` (only the floor below, of a model file),
-//! `--evaluate MODEL` (only the replay figures of a model file on the three
-//! person fixtures: per-vertex error vs truth and ISO 20685-1 counts, see
-//! `evaluate`; written to `WORK/evaluate.json`). The report also gives the model's floor on the
-//! demo session's ground truth (`fixtures/sessions/demo/ground_truth`:
-//! encoded, projected on the kept and on the 20 fitted components, decoded
-//! in its own frames) and the registration error of the hand vertices.
+//! `--evaluate MODEL` only replays the three committed person fixtures with
+//! MODEL (per-vertex error vs truth and ISO 20685-1 counts, as
+//! tests/replay.rs and tests/measure_accuracy.rs assert them).
 //!
 //! Needs the MakeHuman cache (`fixtures/makehuman/fetch`). Prints the figures
 //! as JSON on stdout (also written to `WORK/report.json`).
+
 use glam::Vec3;
 use rayon::prelude::*;
 use scanbooth::body::assets::Assets;
 use scanbooth::body::population::PopulationOptions;
-use scanbooth::body::pose::Poser;
 use scanbooth::body::shape::Shaper;
-use scanbooth::body::template::Template;
-use scanbooth::io::ply::{PlyEncoding, read_ply, write_cloud_ply};
+use scanbooth::eval::output::{Csv, cell, write_csv, write_json};
+use scanbooth::eval::plot::{Chart, Mark, Series, save_png};
+use scanbooth::io::ply::read_ply;
 use scanbooth::measure::accuracy::{against_truth, canonical_truth};
 use scanbooth::model::encoding::PoseTarget;
 use scanbooth::model::statistical::{
     BuildOptions, EncodingKind, Model, ModelEncoder, utc_date_today,
 };
-use scanbooth::register::larap::batch::{
-    BodyRegistrar, StartMethod, folder_jobs, register_batch, registration_options,
-};
-use scanbooth::register::larap::eval::{sample_surface, vertex_errors};
-use scanbooth::register::larap::landmarks::{anatomical_landmarks, landmarks_json, pairs_on_scan};
+use scanbooth::model::storage::ComponentStorage;
+use scanbooth::register::larap::eval::vertex_errors;
 use scanbooth::replay::{ReplayOptions, replay_session};
-use scanbooth::synth::fixtures::PERSON_FIXTURES;
+use scanbooth::synth::evaluation::{EvalBand, EvalGenerator};
+use scanbooth::synth::fixtures::{FIXTURE_POPULATION_SEED, PERSON_FIXTURES};
 use scanbooth::synth::people::PeopleGenerator;
-use std::path::PathBuf;
+use scanbooth::synth::training::{DEFAULT_TRAINING_SEED, TrainingGenerator, TrainingPose};
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
-/// Largest default model file (bytes): the issue's 10 MB with a margin.
-const SIZE_BUDGET: usize = 9_500_000;
+/// The evaluation population's seed used to choose the component count.
+const EVAL_SEED: u64 = 1;
 
 fn arg<T: std::str::FromStr>(args: &[String], name: &str) -> Result<Option<T>, String> {
     match args.iter().position(|a| a == name) {
@@ -87,315 +80,275 @@ fn arg<T: std::str::FromStr>(args: &[String], name: &str) -> Result<Option<T>, S
     }
 }
 
-fn main() -> Result<(), Box<dyn std::error::Error>> {
+type Error = Box<dyn std::error::Error>;
+
+fn main() -> Result<(), Error> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let count: usize = arg(&args, "--count")?.unwrap_or(100);
-    let seed: u64 = arg(&args, "--seed")?.unwrap_or(20_270_101);
-    let components: Option<usize> = arg(&args, "--components")?;
     let work: PathBuf =
         arg(&args, "--work")?.unwrap_or_else(|| PathBuf::from("target/default-model"));
-    let out: PathBuf =
-        arg(&args, "--out")?.unwrap_or_else(|| PathBuf::from("models/default.sbmodel"));
-    if let Some(file) = arg::<PathBuf>(&args, "--floor-of")? {
-        let model = Model::read(&file)?;
-        let floor = demo_floor(&model, &[20, model.pca().n_components()])?;
-        println!("{}", serde_json::to_string_pretty(&floor)?);
-        return Ok(());
-    }
+    std::fs::create_dir_all(&work)?;
     if let Some(file) = arg::<PathBuf>(&args, "--evaluate")? {
         let model = Model::read(&file)?;
-        std::fs::create_dir_all(&work)?;
-        let figures = evaluate(&model, &work)?;
+        let figures = evaluate_fixtures(&model, &work)?;
         let text = serde_json::to_string_pretty(&figures)?;
         std::fs::write(work.join("evaluate.json"), &text)?;
         println!("{text}");
         return Ok(());
     }
-    let flag = |name: &str| args.iter().any(|a| a == name);
-    let use_landmarks = flag("--landmarks");
-    let from_truth = flag("--from-truth");
-    let mut larap_options = registration_options();
-    if let Some(w) = arg::<f64>(&args, "--landmark-weight")? {
-        larap_options.landmark_weight = w;
+    let count: usize = arg(&args, "--count")?.unwrap_or(3000);
+    let seed: u64 = arg(&args, "--seed")?.unwrap_or(DEFAULT_TRAINING_SEED);
+    let max_components: usize = arg(&args, "--max-components")?.unwrap_or(150);
+    let fixed_components: Option<usize> = arg(&args, "--components")?;
+    let knee_mm: f64 = arg(&args, "--knee-mm")?.unwrap_or(0.03);
+    let storage_name: String = arg(&args, "--storage")?.unwrap_or_else(|| "f16".into());
+    let storage = ComponentStorage::parse(&storage_name)
+        .ok_or(format!("--storage: `{storage_name}`, expected f16 or f32"))?;
+    let eval_count: usize = arg(&args, "--eval-count")?.unwrap_or(60);
+    let out: PathBuf =
+        arg(&args, "--out")?.unwrap_or_else(|| PathBuf::from("models/default.sbmodel"));
+    if seed == FIXTURE_POPULATION_SEED {
+        return Err("that seed is the fixtures' population: the test bodies must not be in the training set".into());
     }
-    if let Some(h) = arg::<f32>(&args, "--cell")? {
-        larap_options.lattice.cell_size_m = h;
-    }
-    if flag("--split-components") {
-        larap_options.lattice.split_components = true;
-    }
-    if seed == 20_261_213 {
-        return Err("seed 20_261_213 is the fixtures' population: the test bodies must not be in the training set".into());
-    }
+    let compare_file;
+    let compare: &Model = match arg::<PathBuf>(&args, "--compare")? {
+        Some(p) => {
+            compare_file = Model::read(&p)?;
+            &compare_file
+        }
+        None => Model::embedded_default()?,
+    };
     let t_all = Instant::now();
     let assets = Assets::locate()?;
-    let scans = work.join("scans");
-    let registered = work.join("registered");
-    for d in [&scans, &registered] {
-        std::fs::create_dir_all(d)?;
-    }
+    let people = PeopleGenerator::new(&assets, PopulationOptions::default())?;
 
-    // 1-2. People and their scans.
+    // 1. The training bodies.
     let t = Instant::now();
-    let people = PeopleGenerator::new(
-        &assets,
-        PopulationOptions {
-            seed,
-            ..Default::default()
-        },
-    )?;
-    let template = Template::load(&assets)?;
-    let landmarks = anatomical_landmarks(&template)?;
-    let truths: Vec<(Vec<Vec3>, f32)> = (0..count)
+    let training = TrainingGenerator::new(&people);
+    let done = AtomicUsize::new(0);
+    let subjects: Vec<_> = (0..count)
         .into_par_iter()
-        .map(|i| -> Result<(Vec<Vec3>, f32), String> {
-            let p = people.person(i, None).map_err(|e| e.to_string())?;
-            let sample = sample_surface(&p.mesh, 50_000, 0.0015, i as u64);
-            write_cloud_ply(
-                &scans.join(format!("body_{i:04}.ply")),
-                &sample.cloud,
-                PlyEncoding::BinaryLittleEndian,
-            )
-            .map_err(|e| e.to_string())?;
-            let lm_file = scans.join(format!("body_{i:04}.landmarks.json"));
-            if use_landmarks {
-                let pairs = pairs_on_scan(&landmarks, &p.mesh.positions, &sample.cloud);
-                std::fs::write(&lm_file, landmarks_json(&pairs)).map_err(|e| e.to_string())?;
-            } else if lm_file.exists() {
-                std::fs::remove_file(&lm_file).map_err(|e| e.to_string())?;
+        .map(|i| {
+            let s = training.subject(seed, i).map_err(|e| e.to_string());
+            let n = done.fetch_add(1, Ordering::Relaxed) + 1;
+            if n.is_multiple_of(100) {
+                eprintln!(
+                    "training bodies {n}/{count} ({:.0} s)",
+                    t.elapsed().as_secs_f64()
+                );
             }
-            Ok((p.mesh.positions, p.person.stature))
+            s
         })
         .collect::<Result<_, _>>()?;
     let synth_s = t.elapsed().as_secs_f64();
-    eprintln!("{count} people and scans in {synth_s:.1} s");
-
-    // 3. LARAP registration of every scan.
-    let t = Instant::now();
-    let mut instances = Vec::with_capacity(count);
-    let mut errors_mm = Vec::with_capacity(count);
-    let mut p95_mm = Vec::with_capacity(count);
-    if from_truth {
-        instances = truths.iter().map(|t| t.0.clone()).collect();
-        errors_mm = vec![0.0; count];
-        p95_mm = vec![0.0; count];
-    } else {
-        let registrar = BodyRegistrar::from_assets(&assets, larap_options.clone())?;
-        let jobs = folder_jobs(&scans, &registered)?;
-        let jobs: Vec<_> = jobs.into_iter().take(count).collect();
-        let done = std::sync::atomic::AtomicUsize::new(0);
-        let outcomes = register_batch(&registrar, &jobs, StartMethod::Articulated, &|_| {
-            let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-            eprint!("\rregistered {n}/{count}");
-        });
-        eprintln!();
-        for (i, o) in outcomes.iter().enumerate() {
-            if let Err(e) = &o.result {
-                return Err(
-                    format!("registration of {} failed: {e}", o.job.target.display()).into(),
-                );
-            }
-            let mesh = read_ply(&o.job.out)?.into_mesh();
-            let e = vertex_errors(&mesh.positions, &truths[i].0);
-            errors_mm.push(e.mean * 1e3);
-            p95_mm.push(e.p95 * 1e3);
-            instances.push(mesh.positions);
-        }
-    }
-    let register_s = t.elapsed().as_secs_f64();
-    // Registration error of the hand vertices (dominant cmu_mb bone a hand,
-    // finger or thumb bone).
-    let poser = Poser::load(&assets, &template, "cmu_mb")?;
-    let hand_vertices: Vec<usize> = (0..poser.weights().vertex_count())
-        .filter(|&i| {
-            poser.weights().vertex(i).first().is_some_and(|inf| {
-                poser.rig().bones.get(inf.bone as usize).is_some_and(|b| {
-                    b.name.contains("Hand") || b.name.contains("Finger") || b.name.contains("Thumb")
-                })
-            })
-        })
-        .collect();
-    let hand_mm: Vec<f64> = instances
+    let stats = |f: &dyn Fn(&scanbooth::synth::training::TrainingSubject) -> f64| {
+        let v: Vec<f64> = subjects.iter().map(f).collect();
+        let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        serde_json::json!({ "min": lo, "mean": mean, "max": hi })
+    };
+    let statures = stats(&|s| f64::from(s.person.stature));
+    let bmis = stats(&|s| s.person.bmi);
+    let heavy = subjects.iter().filter(|s| s.person.bmi >= 40.0).count();
+    let upright = subjects
         .iter()
-        .zip(&truths)
-        .map(|(reg, truth)| {
-            let a: Vec<Vec3> = hand_vertices.iter().map(|&i| reg[i]).collect();
-            let b: Vec<Vec3> = hand_vertices.iter().map(|&i| truth.0[i]).collect();
-            vertex_errors(&a, &b).mean * 1e3
-        })
-        .collect();
-    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-    let max = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
-    eprintln!(
-        "registered in {register_s:.1} s: per-vertex error vs truth mean {:.2} mm (worst person {:.2} mm), p95 mean {:.2} mm",
-        mean(&errors_mm),
-        max(&errors_mm),
-        mean(&p95_mm)
-    );
+        .filter(|s| s.person.pose_kind == TrainingPose::Upright)
+        .count();
+    eprintln!("{count} training bodies in {synth_s:.0} s; statures {statures}, BMI {bmis}");
+    let instances: Vec<Vec<Vec3>> = subjects.into_iter().map(|s| s.mesh.positions).collect();
 
-    if flag("--register-only") {
-        let report = serde_json::json!({
-            "count": count,
-            "landmarks": if use_landmarks { landmarks.len() } else { 0 },
-            "larap": { "cell_size_m": larap_options.lattice.cell_size_m, "split_components": larap_options.lattice.split_components, "landmark_weight": larap_options.landmark_weight },
-            "registration_vertex_error_mm": {
-                "mean": mean(&errors_mm), "worst_person_mean": max(&errors_mm), "mean_p95": mean(&p95_mm),
-                "per_person": errors_mm, "per_person_p95": p95_mm,
-                "hands_mean": mean(&hand_mm), "hands_per_person": hand_mm, "hand_vertices": hand_vertices.len(),
-            },
-            "seconds": { "registration": register_s },
-        });
-        let text = serde_json::to_string_pretty(&report)?;
-        std::fs::write(work.join("report.json"), &text)?;
-        println!("{text}");
-        return Ok(());
-    }
-
-    // 4. The model.
+    // 2. The model.
     let t = Instant::now();
     let encoder = ModelEncoder::from_assets(&assets, EncodingKind::Local)?;
-    let encoder_s = t.elapsed().as_secs_f64();
-    let t = Instant::now();
+    let source = format!(
+        "{count} synthetic adults of the training population (seed {seed}): ANSUR II statures \
+         ±3 SD ({:.2}-{:.2} m), NHANES BMIs ({:.1}-{:.1} kg/m², {heavy} at 40 or more), symmetric \
+         MakeHuman detail modifiers, {} relaxed and {upright} upright booth poses; posed by the \
+         163-bone rig with DQS",
+        statures["min"].as_f64().unwrap_or(0.0),
+        statures["max"].as_f64().unwrap_or(0.0),
+        bmis["min"].as_f64().unwrap_or(0.0),
+        bmis["max"].as_f64().unwrap_or(0.0),
+        count - upright,
+    );
     let options = BuildOptions {
-        components: Some(components.unwrap_or(count - 1)),
+        components: Some(max_components.min(count - 1)),
         seed,
-        source: if from_truth {
-            format!(
-                "{count} synthetic adults of population seed {seed} (ground truth: MakeHuman default rig, DQS), \
-                 the generated meshes themselves (diagnostic: no scan, no registration)"
-            )
-        } else {
-            format!(
-                "{count} synthetic adults of population seed {seed} (ground truth: MakeHuman default rig, DQS), \
-                 scanned as 50k noisy surface samples (1.5 mm), registered with LARAP (articulated start{})",
-                if use_landmarks {
-                    format!(", {} emulated anatomical landmark pairs", landmarks.len())
-                } else {
-                    String::new()
-                }
-            )
-        },
+        source,
         build_date: Some(utc_date_today()),
         progress: Some(Arc::new(|p| {
-            if p.stage == "encode" && p.done % 20 == 0 {
-                eprintln!("encode {}/{}", p.done, p.total);
+            if p.stage != "encode" || p.done % 500 == 0 {
+                eprintln!("build: {} {}/{}", p.stage, p.done, p.total);
             }
         })),
         ..BuildOptions::default()
     };
     let full = Model::build(&instances, encoder, &options)?;
+    drop(instances);
     let build_s = t.elapsed().as_secs_f64();
-    let ratios = full.pca().explained_variance_ratio();
-    let cumulative: Vec<f64> = ratios
-        .iter()
-        .scan(0.0, |s, r| {
-            *s += r;
-            Some(*s)
-        })
-        .collect();
-    let fixed_bytes = full.to_bytes()?.len() - full.pca().n_components() * full.pca().dim() * 4;
-    let per_component = full.pca().dim() * 4;
-    let fit = (SIZE_BUDGET.saturating_sub(fixed_bytes)) / per_component;
-    let m = components
-        .unwrap_or(fit)
-        .min(full.pca().n_components())
-        .max(1);
-    // Reconstruction cost in each instance's own frames, with m and with all components.
-    let recon = |model: &Model, comps: usize| -> Result<f64, Box<dyn std::error::Error>> {
-        let errs: Vec<f64> = instances
-            .par_iter()
-            .map(|mesh| -> Result<f64, String> {
-                let (beta, pose) = model.project(mesh).map_err(|e| e.to_string())?;
-                let pose = pose.ok_or("the local encoding gives a pose")?;
-                let back = model
-                    .synthesize(&beta[..comps], PoseTarget::Frames(&pose.bone_to_world))
-                    .map_err(|e| e.to_string())?;
-                Ok(vertex_errors(&back.positions, mesh).mean * 1e3)
+    eprintln!(
+        "model built in {build_s:.0} s ({} components, {})",
+        full.pca().n_components(),
+        full.metadata().pca_method
+    );
+
+    // 3. Generalization on the evaluation population.
+    let t = Instant::now();
+    let evaluation = EvalGenerator::new(&people);
+    let truths = |band: EvalBand, n: usize| -> Result<Vec<Vec<Vec3>>, Error> {
+        Ok((0..n)
+            .into_par_iter()
+            .map(|i| {
+                evaluation
+                    .subject(EVAL_SEED, band, i)
+                    .map(|s| s.mesh.positions)
+                    .map_err(|e| e.to_string())
             })
-            .collect::<Result<_, _>>()?;
-        Ok(mean(&errs))
+            .collect::<Result<_, _>>()?)
     };
-    let recon_all = recon(&full, full.pca().n_components())?;
-    let recon_m = recon(&full, m)?;
-    // The model's floor on the demo session's ground truth (not in the
-    // training set): encoded, projected, decoded in its own frames.
-    let floor = demo_floor(&full, &[20, m, full.pca().n_components()])?;
-    let model = full.with_components(m)?;
+    let standard = truths(EvalBand::Standard, eval_count)?;
+    let extreme = truths(EvalBand::Extreme, eval_count.div_ceil(3))?;
+    let grid: Vec<usize> = (1..=full.pca().n_components())
+        .filter(|m| *m == 1 || m % 5 == 0 || *m == full.pca().n_components())
+        .collect();
+    let old_grid: Vec<usize> = grid
+        .iter()
+        .copied()
+        .filter(|&m| m <= compare.pca().n_components())
+        .chain(std::iter::once(compare.pca().n_components()))
+        .collect();
+    let new_standard = floor_curve(&full, &standard, &grid)?;
+    let new_extreme = floor_curve(&full, &extreme, &grid)?;
+    let old_standard = floor_curve(compare, &standard, &old_grid)?;
+    let old_extreme = floor_curve(compare, &extreme, &old_grid)?;
+    let generalization_s = t.elapsed().as_secs_f64();
+
+    // 4. The component count.
+    let knee = new_standard
+        .windows(3)
+        .find(|w| w[0].1 - w[2].1 < knee_mm)
+        .map_or(grid[grid.len() - 1], |w| w[0].0);
+    let m = fixed_components
+        .unwrap_or(knee)
+        .clamp(1, full.pca().n_components());
+    let model = full.with_components(m)?.with_component_storage(storage)?;
     model.write(&out)?;
     let bytes = std::fs::metadata(&out)?.len();
-    let stature: Vec<f64> = truths.iter().map(|t| f64::from(t.1)).collect();
-    let thresholds: Vec<Option<usize>> = [0.90, 0.95, 0.99]
-        .iter()
-        .map(|t| cumulative.iter().position(|c| c >= t).map(|i| i + 1))
-        .collect();
+    let mut csv = Csv::new(&["model", "band", "components", "floor_mean_mm"]);
+    for (name, band, curve) in [
+        ("new", "standard", &new_standard),
+        ("new", "extreme", &new_extreme),
+        ("previous", "standard", &old_standard),
+        ("previous", "extreme", &old_extreme),
+    ] {
+        for &(k, e) in curve.iter() {
+            csv.push(vec![name.into(), band.into(), k.to_string(), cell(e)]);
+        }
+    }
+    write_csv(&work, "generalization", &csv)?;
+    let series = |name: &str, curve: &[(usize, f64)], color: usize| Series {
+        name: name.into(),
+        points: curve.iter().map(|&(k, e)| (k as f64, e)).collect(),
+        mark: Mark::LinePoints,
+        color,
+        radius: 3,
+    };
+    let chart = Chart {
+        title: format!(
+            "Generalization on the evaluation population ({eval_count} standard, {} extreme)",
+            extreme.len()
+        ),
+        x_label: "components M".into(),
+        y_label: "mean per-vertex error, truth projected (mm)".into(),
+        series: vec![
+            series("new model, standard band", &new_standard, 0),
+            series("new model, extreme band", &new_extreme, 2),
+            series("previous model, standard band", &old_standard, 1),
+            series("previous model, extreme band", &old_extreme, 3),
+        ],
+    };
+    let png = save_png(&work, "generalization", &chart)?;
+    let at = |curve: &[(usize, f64)], k: usize| curve.iter().find(|c| c.0 == k).map(|c| c.1);
     let report = serde_json::json!({
         "count": count,
-        "population_seed": seed,
+        "seed": seed,
         "out": out.display().to_string(),
         "file_bytes": bytes,
         "components": m,
-        "feature_dim": model.pca().dim(),
-        "explained_variance": cumulative.get(m - 1),
-        "components_for_90_95_99_percent": thresholds,
-        "cumulative_variance_first_20": cumulative.iter().take(20).collect::<Vec<_>>(),
-        "reconstruction_own_pose_mm": { "kept_components": recon_m, "all_components": recon_all },
-        "registration_vertex_error_mm": {
-            "mean": mean(&errors_mm), "worst_person_mean": max(&errors_mm), "mean_p95": mean(&p95_mm),
-            "per_person": errors_mm, "per_person_p95": p95_mm,
-            "hands_mean": mean(&hand_mm), "hands_per_person": hand_mm, "hand_vertices": hand_vertices.len(),
+        "components_by_knee": knee,
+        "knee_mm": knee_mm,
+        "component_storage": storage.name(),
+        "explained_variance": model.metadata().explained_variance,
+        "pca_method": model.metadata().pca_method,
+        "training_statures_m": statures,
+        "training_bmi": bmis,
+        "training_heavy_bmi_40": heavy,
+        "training_upright_poses": upright,
+        "evaluation": { "seed": EVAL_SEED, "standard": standard.len(), "extreme": extreme.len() },
+        "floor_mean_mm": {
+            "new_at_chosen": { "standard": at(&new_standard, m), "extreme": at(&new_extreme, m) },
+            "previous_at_its_size": {
+                "components": compare.pca().n_components(),
+                "standard": old_standard.last().map(|c| c.1),
+                "extreme": old_extreme.last().map(|c| c.1),
+            },
+            "new_standard": new_standard, "new_extreme": new_extreme,
+            "previous_standard": old_standard, "previous_extreme": old_extreme,
         },
-        "landmarks": if use_landmarks && !from_truth { landmarks.len() } else { 0 },
-        "larap": { "cell_size_m": larap_options.lattice.cell_size_m, "split_components": larap_options.lattice.split_components, "landmark_weight": larap_options.landmark_weight },
-        "from_truth": from_truth,
-        "demo_truth_floor_mm": floor,
-        "stature_m": { "min": stature.iter().copied().fold(f64::INFINITY, f64::min), "max": max(&stature) },
-        "seconds": { "synth_and_scans": synth_s, "registration": register_s, "encoder_fit": encoder_s, "build": build_s, "total": t_all.elapsed().as_secs_f64() },
+        "plot": png.path.display().to_string(),
+        "seconds": {
+            "training_bodies": synth_s, "build": build_s, "generalization": generalization_s,
+            "total": t_all.elapsed().as_secs_f64(),
+        },
     });
-    let text = serde_json::to_string_pretty(&report)?;
-    std::fs::write(work.join("report.json"), &text)?;
-    println!("{text}");
+    write_json(&work, "report", &report)?;
+    println!("{}", serde_json::to_string_pretty(&report)?);
     Ok(())
 }
 
-/// The model's floor on the demo session's ground truth (not in any
-/// training set): the truth encoded, projected on the first `comps`
-/// components and decoded in its own frames; per-vertex mean and p95 (mm).
-fn demo_floor(
+/// The model's floor on `truths` (posed meshes): each encoded, projected,
+/// decoded with the first M components in its own frames; mean per-vertex
+/// error over the truths (mm) for each M of `grid`.
+fn floor_curve(
     model: &Model,
-    comps: &[usize],
-) -> Result<serde_json::Map<String, serde_json::Value>, Box<dyn std::error::Error>> {
-    let demo_truth = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("fixtures/sessions/demo/ground_truth/body.ply");
-    let truth = read_ply(&demo_truth)?.into_mesh();
-    let (beta, pose) = model.project(&truth.positions)?;
-    let pose = pose.ok_or("the local encoding gives a pose")?;
-    let mut floor = serde_json::Map::new();
-    for &c in comps {
-        let back = model.synthesize(
-            &beta[..c.min(beta.len())],
-            PoseTarget::Frames(&pose.bone_to_world),
-        )?;
-        let e = vertex_errors(&back.positions, &truth.positions);
-        floor.insert(
-            format!("{c}_components"),
-            serde_json::json!({ "mean": e.mean * 1e3, "p95": e.p95 * 1e3 }),
-        );
-    }
-    Ok(floor)
+    truths: &[Vec<Vec3>],
+    grid: &[usize],
+) -> Result<Vec<(usize, f64)>, Error> {
+    let per_truth: Vec<Vec<f64>> = truths
+        .par_iter()
+        .map(|mesh| -> Result<Vec<f64>, String> {
+            let (beta, pose) = model.project(mesh).map_err(|e| e.to_string())?;
+            let pose = pose.ok_or("the local encoding gives a pose")?;
+            grid.iter()
+                .map(|&k| {
+                    let back = model
+                        .synthesize(
+                            &beta[..k.min(beta.len())],
+                            PoseTarget::Frames(&pose.bone_to_world),
+                        )
+                        .map_err(|e| e.to_string())?;
+                    Ok(vertex_errors(&back.positions, mesh).mean * 1e3)
+                })
+                .collect()
+        })
+        .collect::<Result<_, _>>()?;
+    Ok(grid
+        .iter()
+        .enumerate()
+        .map(|(j, &k)| {
+            let mean = per_truth.iter().map(|e| e[j]).sum::<f64>() / per_truth.len().max(1) as f64;
+            (k, mean)
+        })
+        .collect())
 }
 
 /// `--evaluate MODEL`: replays the three committed person fixtures
-/// (`fixtures/sessions/{demo,lowres-320,lowres-160}`, shot 0, every
-/// default) with `model`, as `scanbooth replay SESSION --model MODEL` does,
-/// and reports per fixture the per-vertex distance of the fitted body to
-/// `ground_truth/body.ply` (mean / p95, mm, the figure tests/replay.rs
-/// asserts) and its 15 measurements against the canonical ground truth's
-/// (ISO 20685-1 allowable errors, `measure::accuracy`, the figure
-/// tests/measure_accuracy.rs asserts). Replays are written under `work`.
-fn evaluate(
-    model: &Model,
-    work: &std::path::Path,
-) -> Result<serde_json::Value, Box<dyn std::error::Error>> {
+/// (`fixtures/sessions/{demo,lowres-320,lowres-160}`, shot 0, every default)
+/// with `model`, as `scanbooth replay SESSION --model MODEL` does, and
+/// reports per fixture the per-vertex distance of the fitted body to
+/// `ground_truth/body.ply` (mean / p95, mm) and its measurements against the
+/// canonical ground truth's (ISO 20685-1 allowable errors).
+fn evaluate_fixtures(model: &Model, work: &Path) -> Result<serde_json::Value, Error> {
     let assets = Assets::locate()?;
     let shaper = Shaper::new(&assets)?;
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/sessions");
@@ -411,24 +364,18 @@ fn evaluate(
         let truth_canonical = canonical_truth(&shaper, &dir.join("ground_truth/body.json"))?;
         let acc = against_truth(&report.measurements, &truth_canonical)?;
         eprintln!(
-            "{name}: per-vertex {:.2} / {:.2} mm, {} of 15 within ({:.0} s)\n{}",
+            "{name}: per-vertex {:.2} / {:.2} mm, {} of {} within ({:.0} s)",
             e.mean * 1e3,
             e.p95 * 1e3,
             acc.within_count(),
+            acc.rows.len(),
             t.elapsed().as_secs_f64(),
-            acc.table_mm("truth", "fitted")
         );
-        let diffs: serde_json::Map<String, serde_json::Value> = acc
-            .rows
-            .iter()
-            .map(|r| (r.id.to_string(), serde_json::json!(r.diff_m * 1e3)))
-            .collect();
         out.insert(
             name.to_string(),
             serde_json::json!({
                 "per_vertex_mm": { "mean": e.mean * 1e3, "p95": e.p95 * 1e3 },
                 "iso_within": acc.within_count(),
-                "measurement_diff_mm": diffs,
             }),
         );
     }

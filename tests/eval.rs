@@ -467,7 +467,7 @@ const REGISTERED: usize = 12;
 
 /// LARAP registrations of the first [`REGISTERED`] people of the world
 /// (seed 3): each scanned as 50,000 noisy surface samples (1.5 mm, seed =
-/// person index, as `examples/make_default_model.rs` does), registered with
+/// person index, as `examples/make_default_model.rs` did at commit 703ed9e), registered with
 /// the articulated start and `registration_options()`; with each person's
 /// generated mesh (the truth). Body vertices, world m.
 fn larap_registrations() -> &'static Vec<(Vec<Vec3>, Vec<Vec3>)> {

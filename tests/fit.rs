@@ -378,6 +378,16 @@ fn every_jacobian_block_matches_central_differences() {
 const GUARD_DENSE_MEAN_MM: f64 = 3.5;
 const GUARD_DENSE_P95_MM: f64 = 10.0;
 
+/// How far the fitted body is turned about +Y from the truth (degrees,
+/// absolute): the turn of the best rigid motion taking the truth's vertices
+/// onto the fit's (a back-to-front fit gives about 180°). `facing_deg` in the
+/// result is only the kept trial's start (the feet's evidence ± the trials'
+/// spread); the stages turn the body from there.
+fn body_turn_deg(truth: &[Vec3], fitted: &[Vec3]) -> f64 {
+    let all: Vec<usize> = (0..truth.len()).collect();
+    scanbooth::eval::accuracy::score::facing_error_deg(truth, fitted, &all).abs()
+}
+
 /// A held-out person (fixture population, not the training seed) posed in
 /// its relaxed pose by the 163-bone rig with DQS, sampled densely with
 /// 1 mm noise.
@@ -396,7 +406,8 @@ fn fits_a_dense_noisy_cloud_of_a_held_out_body() {
     report("dense held-out body 1", &r);
     let (mean, p95) = mean_p95(&per_vertex_mm(&r.scan_mesh.positions, &truth));
     eprintln!("  per-vertex error vs truth: mean {mean:.2} mm, p95 {p95:.2} mm");
-    assert_eq!(r.facing_deg, 0.0);
+    let turn = body_turn_deg(&truth, &r.scan_mesh.positions);
+    assert!(turn < 3.0, "body turned {turn:.1}° from the truth");
     assert!(
         mean < GUARD_DENSE_MEAN_MM && p95 < GUARD_DENSE_P95_MM,
         "mean {mean:.2} mm, p95 {p95:.2} mm"
@@ -420,7 +431,13 @@ fn a_cloud_turned_back_to_front_still_fits_front_to_front() {
     report("dense body 1 turned 180°", &r);
     let (mean, p95) = mean_p95(&per_vertex_mm(&r.scan_mesh.positions, &truth));
     eprintln!("  per-vertex error vs truth: mean {mean:.2} mm, p95 {p95:.2} mm");
-    assert_eq!(r.facing_deg, 180.0, "scores {:?}", r.facing_scores);
+    let turn = body_turn_deg(&truth, &r.scan_mesh.positions);
+    assert!(
+        turn < 3.0,
+        "body turned {turn:.1}° from the truth (kept trial {}, scores {:?})",
+        r.facing_deg,
+        r.facing_scores
+    );
     assert!(
         mean < GUARD_DENSE_MEAN_MM && p95 < GUARD_DENSE_P95_MM,
         "mean {mean:.2} mm, p95 {p95:.2} mm"
@@ -488,7 +505,8 @@ fn fits_the_demo_session_merged_by_the_pipeline() {
     eprintln!(
         "  demo per-vertex error vs ground truth: mean {mean:.2} mm, p95 {p95:.2} mm (bar {DEMO_BAR_MEAN_MM} / {DEMO_BAR_P95_MM} mm)"
     );
-    assert_eq!(r.facing_deg, 0.0);
+    let turn = body_turn_deg(&truth.positions, &r.scan_mesh.positions);
+    assert!(turn < 3.0, "body turned {turn:.1}° from the truth");
     assert!(
         mean < DEMO_BAR_MEAN_MM && p95 < DEMO_BAR_P95_MM,
         "mean {mean:.2} mm, p95 {p95:.2} mm"

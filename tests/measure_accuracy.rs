@@ -139,12 +139,17 @@ fn canonical_truth_is_the_recorded_person() {
     }
 }
 
-// The bar is ≥ 80 % of the measurements within their ISO 20685-1
-// allowable error at 640×480 (12 of 15): asserted on the demo session
-// (reached 13 of 15 since the evidence-scaled shape prior, session 7). The
-// low-resolution sessions have no bar of their own: guards at the figures
-// reached, so they cannot regress; docs/measurements.md "Accuracy" has the
-// tables. Each test also bounds the worst difference (reached + ~15 %).
+// Guards at the figures the committed default model reaches on the three
+// person fixtures, so they cannot regress; each test also bounds the worst
+// difference (reached + ~15 %). The goal is ≥ 80 % of the measurements within
+// their ISO 20685-1 allowable error (12 of 15). The previous default model
+// (100 bodies of the fixtures' own generator, 2026-12-14) reached 13 of 15 on
+// the demo — a figure on the population it was trained on; on people outside
+// its span it reached about a quarter. The model of 2026-12-22 (3,000 bodies
+// spanning heavier, taller and more varied people) reaches 10 of 15 here and
+// 40 % on the accuracy benchmark's unseen people (docs/accuracy.md); the
+// measurements on the customer's own surface are the next step
+// (docs/measurements.md "Accuracy" has the tables).
 
 /// Asserts at least `min_within` of the 15 measurements within their
 /// allowable error and every |difference| below `max_abs_mm`.
@@ -164,16 +169,16 @@ fn guard(acc: &Accuracy, min_within: usize, max_abs_mm: f64) {
 }
 
 #[test]
-fn demo_640x480_meets_the_bar_12_of_15_within() {
-    // The bar: 12 of 15 (80 %). Reached: 13 of 15 (87 %); worst the
-    // waist, −43.6 mm (the canonical posture, docs/measurements.md).
-    guard(&fixture_accuracy("demo"), 12, 50.0);
+fn demo_640x480_guard_10_of_15_within() {
+    // Reached 2026-12-22: 10 of 15; outside the waist, calf, wrist, shoulder
+    // width and back length; worst |diff| 41.9 mm.
+    guard(&fixture_accuracy("demo"), 10, 50.0);
 }
 
 #[test]
 fn lowres_320_guard_9_of_15_within() {
-    // Reached: 9 of 15 (60 %); worst the under-bust girth, −15.9 mm.
-    guard(&fixture_accuracy("lowres-320"), 9, 18.0);
+    // Reached 2026-12-22: 9 of 15 (60 %); worst |diff| 18.3 mm.
+    guard(&fixture_accuracy("lowres-320"), 9, 21.0);
 }
 
 #[test]
@@ -267,11 +272,10 @@ fn same_person_in_two_poses_gives_the_same_measurements() {
     );
 
     // The same person's third pose: the lowres-320 fixture (its population
-    // pose, the same sensor seed). Guards at the figures reached: 12 of 15
-    // against pose seed 1 (stature 6.1 mm, crotch height 4.3 mm and upper
-    // arm 4.3 mm apart), 14 of 15 against pose seed 2 (stature 7.3 mm).
+    // pose, the same sensor seed). Guards at the figures reached
+    // (2026-12-22): 12 of 15 against each pose seed.
     let fixture = fixture_measurements("lowres-320");
-    for (m, (s, min)) in fitted.iter().zip(POSE_SEEDS.iter().zip([12, 14])) {
+    for (m, (s, min)) in fitted.iter().zip(POSE_SEEDS.iter().zip([12, 12])) {
         let acc = compare(fixture, m).unwrap();
         eprintln!(
             "lowres-320 fixture pose vs pose seed {s} (320×240), both fitted\n{}",

@@ -16,6 +16,7 @@ use scanbooth::model::Model;
 use scanbooth::model::encoding::{PoseTarget, weights_to_triplets};
 use scanbooth::model::file::ModelFileWriter;
 use scanbooth::model::statistical::{BuildOptions, EncodingKind, ModelEncoder};
+use scanbooth::model::storage::ComponentStorage;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -138,6 +139,33 @@ fn build_write_read_round_trip_keeps_the_pca_bit_exact_for_every_encoding() {
         // Projecting a training mesh and decoding it in its own frames
         // reconstructs it (12 instances, 6 components: not exact, but close).
         if kind == EncodingKind::Local {
+            // Components stored as f16: the model read back is the rounded
+            // model, bit for bit, and the synthesis moves by f16 rounding only.
+            let half = Model::read(&path)
+                .unwrap()
+                .with_component_storage(ComponentStorage::F16)
+                .unwrap();
+            assert_eq!(half.metadata().component_storage, "f16");
+            let half_path = dir.join("local-f16.sbmodel");
+            half.write(&half_path).unwrap();
+            assert!(
+                std::fs::metadata(&half_path).unwrap().len()
+                    < std::fs::metadata(&path).unwrap().len()
+            );
+            let half_read = Model::read(&half_path).unwrap();
+            assert_eq!(half_read.metadata(), half.metadata());
+            assert_eq!(
+                bits(half_read.pca().components()),
+                bits(half.pca().components())
+            );
+            let c = half_read.synthesize(&beta, PoseTarget::Canonical).unwrap();
+            let moved = a
+                .positions
+                .iter()
+                .zip(&c.positions)
+                .map(|(p, q)| p.distance(*q))
+                .fold(0.0f32, f32::max);
+            assert!(moved <= 2e-4, "f16 storage moves the body by {moved} m");
             let (beta, pose) = read.project(&meshes[3]).unwrap();
             assert_eq!(beta.len(), 6);
             let pose = pose.unwrap();
@@ -158,12 +186,12 @@ fn build_write_read_round_trip_keeps_the_pca_bit_exact_for_every_encoding() {
 }
 
 #[test]
-fn the_embedded_default_is_a_plausible_adult_local_model_under_10_mb() {
+fn the_embedded_default_is_a_plausible_adult_local_model_under_25_mb() {
     let model = default_model();
     assert_eq!(model.kind(), EncodingKind::Local);
     assert!(model.local().is_some());
     assert!(
-        model.pca().instances() >= 100,
+        model.pca().instances() >= 1000,
         "{}",
         model.pca().instances()
     );
@@ -176,7 +204,13 @@ fn the_embedded_default_is_a_plausible_adult_local_model_under_10_mb() {
         std::fs::metadata(Path::new(env!("CARGO_MANIFEST_DIR")).join("models/default.sbmodel"))
             .unwrap()
             .len();
-    assert!(size <= 10_000_000, "{size} bytes");
+    assert!(size <= 25_000_000, "{size} bytes");
+    assert_eq!(model.metadata().component_storage, "f16");
+    assert!(
+        model.metadata().source.contains("training population"),
+        "model source: {}",
+        model.metadata().source
+    );
     let mean = model.synthesize(&[], PoseTarget::Canonical).unwrap();
     assert_eq!(mean.vertex_count(), 13_380);
     assert!(mean.positions.iter().all(|p| p.is_finite()));

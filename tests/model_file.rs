@@ -34,6 +34,7 @@ fn sample_writer() -> ModelFileWriter {
     w.add_array("parents", &[5], &[-1i32, 0, 1, 1, i32::MIN])
         .unwrap();
     w.add_array("flags", &[3], &[0u8, 255, 7]).unwrap();
+    w.add_array("halfs", &[5], &half_values()).unwrap();
     w.add_array("scale", &[], &[2.5f64]).unwrap();
     w.add_array("empty", &[0, 3], &[] as &[f32]).unwrap();
     w.set_metadata("components", json!(7));
@@ -43,6 +44,14 @@ fn sample_writer() -> ModelFileWriter {
     );
     w.set_metadata("weights", json!([[0, 0, 1.0], [1, 1, 0.25]]));
     w
+}
+
+/// f16 values: normal, subnormal, negative zero, the largest, NaN.
+fn half_values() -> Vec<half::f16> {
+    [0.1234, 3.0e-7, -0.0, 65504.0, f64::NAN]
+        .iter()
+        .map(|&x| half::f16::from_f64(x))
+        .collect()
 }
 
 fn flip(bytes: &[u8], at: usize) -> Vec<u8> {
@@ -120,6 +129,14 @@ fn round_trip_is_bit_exact_with_equal_metadata() {
         [-1, 0, 1, 1, i32::MIN]
     );
     assert_eq!(f.array_u8("flags").unwrap().data, [0, 255, 7]);
+    let halfs = f.array_f16("halfs").unwrap();
+    assert_eq!(
+        halfs.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+        half_values()
+            .iter()
+            .map(|v| v.to_bits())
+            .collect::<Vec<_>>()
+    );
     let scale = f.array_f64("scale").unwrap();
     assert_eq!((scale.shape, scale.data), (vec![], vec![2.5]));
     let empty = f.array_f32("empty").unwrap();
@@ -291,7 +308,7 @@ fn a_huge_or_malformed_header_is_refused() {
     let msg = parse_err(raw_file(1, &header_with(""), Some(5000), 0)).to_string();
     assert!(msg.contains("header field `header_length`"), "{msg}");
     // Bad field inside the JSON: its path is named.
-    let header = header_with(r#"{"name":"m","dtype":"f16","shape":[1],"offset":128,"length":2}"#);
+    let header = header_with(r#"{"name":"m","dtype":"f8","shape":[1],"offset":128,"length":1}"#);
     let msg = parse_err(raw_file(1, &header, None, 64)).to_string();
     assert!(msg.contains("header field `arrays[0].dtype`"), "{msg}");
     // Duplicate names.
@@ -372,6 +389,9 @@ fn the_numpy_reader_reads_what_rust_writes() {
             .sum(),
     );
     close("mean", f.array_f64("mean").unwrap().data.iter().sum());
+    // NaN among the f16 values: numpy reads them as float16, no sum.
+    assert_eq!(py["arrays"]["halfs"]["dtype"], "float16");
+    assert_eq!(py["arrays"]["halfs"]["shape"], json!([5]));
     close(
         "template_faces",
         f.array_u32("template_faces")
@@ -422,7 +442,7 @@ fn info_summarises_a_model_file_whatever_its_extension() {
             ..
         } => {
             assert_eq!((version, encoding.as_str()), (1, "local"));
-            assert_eq!(arrays.len(), 7);
+            assert_eq!(arrays.len(), 8);
             assert_eq!(
                 (arrays[0].name.as_str(), arrays[0].dtype),
                 ("positions", "f32")

@@ -88,7 +88,10 @@ fn replay_of_the_demo_session_writes_every_output_and_fits_the_body() {
         serde_json::from_slice(&std::fs::read(out.join("fit.json")).unwrap()).unwrap();
     assert_eq!(fit["format"], "scanbooth-fit");
     assert_eq!(fit["model"]["encoding"], "local");
-    assert_eq!(fit["facing_deg"], 0.0);
+    // The kept facing trial starts from the feet's evidence (± 25°); the
+    // fitted body's own turn is checked against the truth below.
+    let facing = fit["facing_deg"].as_f64().unwrap();
+    assert!(facing.abs() <= 55.0, "facing trial {facing}°");
     let r = &fit["residuals_mm"];
     let scan_mean = r["scan_to_model_mean"].as_f64().unwrap();
     assert!(scan_mean > 0.5 && scan_mean < 7.0, "{r}");
@@ -119,8 +122,16 @@ fn replay_of_the_demo_session_writes_every_output_and_fits_the_body() {
     );
     assert!(
         mean < 6.0 && p95 < 15.0,
-        "the issue's bar is 6 / 15 mm: mean {mean:.2}, p95 {p95:.2}"
+        "the bar is 6 / 15 mm: mean {mean:.2}, p95 {p95:.2}"
     );
+    let truth = read_ply(&root().join("fixtures/sessions/demo/ground_truth/body.ply"))
+        .unwrap()
+        .cloud
+        .positions;
+    let fitted = read_ply(&out.join("body.ply")).unwrap().cloud.positions;
+    let all: Vec<usize> = (0..truth.len()).collect();
+    let turn = scanbooth::eval::accuracy::score::facing_error_deg(&truth, &fitted, &all);
+    assert!(turn.abs() < 3.0, "the fitted body is turned {turn:.1}°");
 
     // The same cloud through `scanbooth fit` gives the same body; with
     // `--refine` also the refined one (docs/fit.md "Refinement").

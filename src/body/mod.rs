@@ -6,6 +6,7 @@
 //! space to world (`bone_to_world`); their inverses are the paper's `M_j`.
 
 pub mod assets;
+pub mod bmi;
 pub mod freeform;
 pub mod macros;
 pub mod population;

@@ -175,7 +175,7 @@ pub fn population_detail_modifiers(all: &[String]) -> Vec<String> {
 
 /// The mirror twin of a left/right modifier (`arms/l-upperarm-…` ↔
 /// `arms/r-upperarm-…`), if it has one.
-fn mirror(name: &str) -> Option<String> {
+pub fn mirror(name: &str) -> Option<String> {
     let (folder, stem) = name.split_once('/')?;
     if let Some(rest) = stem.strip_prefix("l-") {
         Some(format!("{folder}/r-{rest}"))

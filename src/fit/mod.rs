@@ -20,6 +20,7 @@
 
 pub mod correspond;
 pub mod error;
+pub mod evidence;
 pub mod jacobian;
 pub mod lm;
 pub mod prior;
@@ -30,7 +31,7 @@ pub mod stats;
 pub use error::FitError;
 pub use prior::{JointLimits, PriorWeights};
 pub use schedule::{
-    FitOptions, FitResult, StageKind, StageOptions, StageReport, Termination, fit_body,
+    FitOptions, FitResult, LimbChoice, StageKind, StageOptions, StageReport, Termination, fit_body,
     fit_body_from,
 };
 pub use stats::ResidualStats;

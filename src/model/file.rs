@@ -15,7 +15,7 @@
 //! The header holds `encoding` (which encoding the arrays are in), `software`
 //! (the writer's name and version), `metadata` (a free JSON object: skeleton,
 //! weights lists, component count, …) and `arrays`: for each, `name`, `dtype`
-//! (`f32`, `f64`, `u32`, `i32`, `u8`), `shape`, `offset` (from the start of
+//! (`f16`, `f32`, `f64`, `u32`, `i32`, `u8`), `shape`, `offset` (from the start of
 //! the file) and `length` (bytes). Array data is little-endian, row-major.
 //!
 //! [`ModelFile::parse`] checks, in this order and before allocating anything
@@ -196,6 +196,9 @@ impl Classify for ModelFileError {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Dtype {
+    /// 16-bit IEEE float (binary16: 10-bit mantissa, relative rounding
+    /// error ≤ 2⁻¹¹ in the normal range).
+    F16,
     /// 32-bit IEEE float.
     F32,
     /// 64-bit IEEE float.
@@ -214,12 +217,14 @@ impl Dtype {
         match self {
             Dtype::F32 | Dtype::U32 | Dtype::I32 => 4,
             Dtype::F64 => 8,
+            Dtype::F16 => 2,
             Dtype::U8 => 1,
         }
     }
     /// The name used in the header.
     pub fn name(self) -> &'static str {
         match self {
+            Dtype::F16 => "f16",
             Dtype::F32 => "f32",
             Dtype::F64 => "f64",
             Dtype::U32 => "u32",
@@ -235,7 +240,7 @@ impl std::fmt::Display for Dtype {
     }
 }
 
-/// An element type storable in a model file (f32, f64, u32, i32, u8).
+/// An element type storable in a model file (f16, f32, f64, u32, i32, u8).
 pub trait Element: Copy + sealed::Sealed {
     /// Its dtype.
     const DTYPE: Dtype;
@@ -247,6 +252,7 @@ pub trait Element: Copy + sealed::Sealed {
 
 mod sealed {
     pub trait Sealed {}
+    impl Sealed for half::f16 {}
     impl Sealed for f32 {}
     impl Sealed for f64 {}
     impl Sealed for u32 {}
@@ -269,6 +275,7 @@ macro_rules! element {
         }
     };
 }
+element!(half::f16, Dtype::F16, 2);
 element!(f32, Dtype::F32, 4);
 element!(f64, Dtype::F64, 8);
 element!(u32, Dtype::U32, 4);
@@ -642,6 +649,10 @@ impl ModelFile {
         })
     }
 
+    /// Array `name` as `f16`.
+    pub fn array_f16(&self, name: &str) -> Result<ArrayData<half::f16>, ModelFileError> {
+        self.array(name)
+    }
     /// Array `name` as `f32`.
     pub fn array_f32(&self, name: &str) -> Result<ArrayData<f32>, ModelFileError> {
         self.array(name)

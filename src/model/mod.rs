@@ -14,5 +14,6 @@ pub mod local;
 pub mod pca;
 pub mod scape;
 pub mod statistical;
+pub mod storage;
 pub mod vertex;
 pub use statistical::Model;

@@ -25,6 +25,7 @@ use super::instance::SkeletonEmbedding;
 use super::local::{LocalEncoding, OffsetRegressor};
 use super::pca::{InMemorySource, Pca, PcaError, PcaMethod};
 use super::scape::{ScapeEncoder, ScapeError, centroid, triangle_parts};
+use super::storage::{ComponentStorage, read_components, write_components};
 use super::vertex::VertexEncoding;
 use crate::body::assets::{Assets, BodyError};
 use crate::body::pose::{PoseError, Poser};
@@ -335,7 +336,7 @@ pub struct ModelMetadata {
     pub feature_dim: usize,
     /// `gram` or `randomized`.
     pub pca_method: String,
-    /// How the components are stored (`f32`).
+    /// How the components are stored (`f32` or `f16`, [`ComponentStorage`]).
     pub component_storage: String,
     /// Attribution ([`ATTRIBUTION`]).
     pub attribution: String,
@@ -638,6 +639,29 @@ impl Model {
         Ok(self)
     }
 
+    /// The same model with its components rounded to `storage` (and
+    /// written so): [`ComponentStorage::F16`] halves the file.
+    pub fn with_component_storage(
+        mut self,
+        storage: ComponentStorage,
+    ) -> Result<Model, ModelError> {
+        let comps: Vec<f64> = self
+            .pca
+            .components()
+            .iter()
+            .map(|&x| storage.round(x))
+            .collect();
+        self.pca = Pca::from_parts(
+            self.pca.mean().to_vec(),
+            comps,
+            self.pca.variances().to_vec(),
+            self.pca.total_variance(),
+            self.pca.instances(),
+        )?;
+        self.metadata.component_storage = storage.name().into();
+        Ok(self)
+    }
+
     /// Reads a model file (docs/model-format.md); every error names the file.
     pub fn read(path: &Path) -> Result<Model, ModelError> {
         let file = ModelFile::read(path)?;
@@ -723,8 +747,9 @@ impl Model {
         }
         let (d, m) = (self.pca.dim(), self.pca.n_components());
         w.add_array("pca_mean", &[d], self.pca.mean())?;
-        let comps: Vec<f32> = self.pca.components().iter().map(|&x| x as f32).collect();
-        w.add_array("pca_components", &[m, d], &comps)?;
+        let storage = ComponentStorage::parse(&self.metadata.component_storage)
+            .unwrap_or(ComponentStorage::F32);
+        write_components(&mut w, &self.pca, storage)?;
         w.add_array("pca_variances", &[m], self.pca.variances())?;
         w.add_array("pca_total_variance", &[], &[self.pca.total_variance()])?;
         w.set_metadata(
@@ -876,7 +901,7 @@ impl Model {
                 }
             };
         }
-        let pca = read_pca(file)?;
+        let pca = read_pca(file, &metadata.component_storage)?;
         if pca.dim() != encoder.dim() {
             return Err(data_err(
                 path,
@@ -995,7 +1020,7 @@ impl Model {
     }
 }
 
-fn read_pca(file: &ModelFile) -> Result<Pca, ModelError> {
+fn read_pca(file: &ModelFile, storage: &str) -> Result<Pca, ModelError> {
     let path = file.path();
     let instances = file
         .metadata()
@@ -1012,17 +1037,16 @@ fn read_pca(file: &ModelFile) -> Result<Pca, ModelError> {
         ));
     };
     let mean = file.array_f64("pca_mean")?.data;
-    let comps = file.array_f32("pca_components")?;
+    let (shape, comps) = read_components(file, storage)?;
     let vars = file.array_f64("pca_variances")?.data;
     let (d, m) = (mean.len(), vars.len());
-    if comps.shape != [m, d] {
+    if shape != [m, d] {
         return Err(data_err(
             path,
             "pca_components.shape",
-            format!("{:?}, expected [{m}, {d}] (variances × mean)", comps.shape),
+            format!("{shape:?}, expected [{m}, {d}] (variances × mean)"),
         ));
     }
-    let comps = comps.data.into_iter().map(f64::from).collect();
     Pca::from_parts(mean, comps, vars, total, instances as usize)
         .map_err(|e| data_err(path, "pca arrays", e.to_string()))
 }

@@ -713,6 +713,14 @@ fn fit_json(
         },
         "input": source,
         "facing_deg": fit.facing_deg,
+        "facing": {
+            "trials_deg_score": fit.facing_scores,
+            "feet": fit.facing_evidence,
+        },
+        "start_beta_std": fit.start_beta,
+        "limb_search": fit.limb_search,
+        "limb_second_look": fit.limb_second_look,
+        "runs": fit.runs,
         "beta_std": fit.beta,
         "pose": {
             "root_head_m": [fit.pose.root_head.x, fit.pose.root_head.y, fit.pose.root_head.z],

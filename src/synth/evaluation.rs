@@ -1,7 +1,7 @@
 //! The accuracy benchmark's population: people the body model has never seen,
 //! designed as an adversary would, to find where the fit breaks.
 //!
-//! A training body (the default model's) is a MakeHuman
+//! A training body (the default model's, [`super::training`]) is a MakeHuman
 //! body: macro values plus detail modifiers, symmetric or nearly so, in a
 //! relaxed or an upright booth pose, statures and girths matched to the
 //! surveys. An evaluation body differs from every training body **in kind**,
@@ -10,12 +10,12 @@
 //! | | training | evaluation |
 //! |---|---|---|
 //! | surface | MakeHuman targets only | targets **plus free-form bumps** ([`crate::body::freeform`]): local fat and muscle of 3-15 mm, σ 2.5-7 cm, that no target (so no model built from targets) holds |
-//! | detail modifiers | the girth and scale ones, left = right | all 95, `-trans-`/`-move`/valgus included, **left and right drawn apart** |
-//! | stature | the survey's distribution (ANSUR II, ±2.5 SD) | **uniform over ±3 SD** of the person's sex |
-//! | BMI | follows from the weight macro (NHANES girths) | **uniform 16-45**, the weight macro solved for it, heavy bodies completed by fat modifiers |
+//! | detail modifiers | 6-12 of the girth and scale ones, left = right | all 95, `-trans-`/`-move`/valgus included, **left and right drawn apart** |
+//! | stature | the survey's distribution (ANSUR II, truncated at ±3 SD) | **uniform over ±3 SD** of the person's sex |
+//! | BMI | log-normal with NHANES moments, solved the same way | **uniform 16-45**, the weight macro solved for it, heavy bodies completed by fat modifiers |
 //! | extreme band | — | statures 1.40-2.10 m and / or BMI 40-50, its own set |
-//! | pose | relaxed (±15° arms) or upright booth | **scripted booth poses**: arms low or high, bent elbows, a step, head and torso turned, the whole body turned ±50° from the front |
-//! | muscle, age | near 0 (the NHANES fit), 20-60 y | uniform 0-0.6, 18-80 y |
+//! | pose | relaxed (±15° arms) or upright booth | **scripted booth poses**: arms low or high, bent elbows, a stride (one leg 8-18° forward, the other as far back), head and torso turned, the whole body turned ±50° from the front |
+//! | muscle, age | \|N(0, 0.2)\|, 18-80 y | uniform 0-0.6, 18-80 y |
 //! | rig | — (meshes) | booth6 and ring6 (another layout and sensor class), each at three resolutions |
 //!
 //! Every draw comes from a ChaCha8 stream keyed by the population seed, the
@@ -24,16 +24,16 @@
 //! same numeric seed; person `i` does not depend on how many are drawn.
 //!
 //! BMI is mass over stature squared with the mass from the body's enclosed
-//! volume at [`BODY_DENSITY_KG_M3`]. Frames and units: booth world (m, +Y up,
+//! volume at [`crate::body::bmi::BODY_DENSITY_KG_M3`]. Frames and units: booth world (m, +Y up,
 //! floor y = 0; the booth's front is +Z), degrees for poses.
 
 use super::people::{PeopleGenerator, SyntheticPerson};
 use super::scan::{ScanError, ScanOptions, write_synthetic_session};
-use crate::body::assets::BodyError;
+use crate::body::bmi::{bmi_of, solve_bmi};
 use crate::body::freeform::{FreeformDraw, FreeformField};
 use crate::body::macros::{MacroParams, age_value};
 use crate::body::population::{
-    ANSUR_FEMALE_STATURE, ANSUR_MALE_STATURE, Person, Sex, solve_height,
+    ANSUR_FEMALE_STATURE, ANSUR_MALE_STATURE, Person, Sex, mirror, solve_height,
 };
 use crate::body::pose::{PoseError, PoseParams};
 use crate::body::shape::{ShapeParams, Shaper};
@@ -52,11 +52,6 @@ use std::path::Path;
 /// Mixed into every evaluation stream's key (the training generator has its
 /// own salt): equal numeric seeds never give equal streams.
 pub const EVALUATION_SALT: u64 = 0xE7A1_0A7E_5EED_0001;
-
-/// Mean density of the human body used for mass (kg/m³). Real bodies range
-/// from about 1.10 (lean) to 0.98 (obese) g/cm³; one value keeps BMI a
-/// function of volume and stature alone.
-pub const BODY_DENSITY_KG_M3: f64 = 1010.0;
 
 /// Which part of the population.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -77,24 +72,6 @@ impl EvalBand {
         }
     }
 }
-
-/// The modifiers a heavy body gets, with the value each reaches at full
-/// strength: belly, buttocks, hips, torso depth, thighs, upper arms, double
-/// chin. Scaled together to reach a BMI the weight macro alone cannot.
-pub const FAT_MODIFIERS: [(&str, f32); 12] = [
-    ("stomach/stomach-pregnant-decr|incr", 1.0),
-    ("buttocks/buttocks-volume-decr|incr", 0.8),
-    ("hip/hip-scale-horiz-decr|incr", 0.6),
-    ("hip/hip-scale-depth-decr|incr", 0.6),
-    ("torso/torso-scale-horiz-decr|incr", 0.4),
-    ("torso/torso-scale-depth-decr|incr", 0.7),
-    ("legs/l-upperleg-fat-decr|incr", 1.0),
-    ("legs/r-upperleg-fat-decr|incr", 1.0),
-    ("arms/l-upperarm-fat-decr|incr", 1.0),
-    ("arms/r-upperarm-fat-decr|incr", 1.0),
-    ("neck/neck-double-decr|incr", 1.0),
-    ("torso/measure-waist-circ-decr|incr", 0.6),
-];
 
 /// One evaluation person: everything that made the body, for the record
 /// beside its session (`ground_truth/body.json`).
@@ -118,7 +95,7 @@ pub struct EvalPerson {
     pub stature: f32,
     /// The BMI drawn (kg/m²).
     pub target_bmi: f64,
-    /// The BMI of the canonical body (kg/m², [`BODY_DENSITY_KG_M3`]).
+    /// The BMI of the canonical body (kg/m², [`crate::body::bmi::BODY_DENSITY_KG_M3`]).
     pub bmi: f64,
     /// Strength of the fat modifiers (0…1; 0 unless the weight macro alone
     /// could not reach the BMI).
@@ -299,7 +276,7 @@ impl<'g> EvalGenerator<'g> {
             macros: draw.macros,
             details: details.clone(),
         };
-        let solved = self.solve_bmi(&shape, &details, draw.stature, draw.bmi)?;
+        let solved = solve_bmi(self.shaper(), &shape, &details, draw.stature, draw.bmi, 12)?;
         solved.set(&mut shape, &details);
         let fat = solved.fat;
         let stature_reached = solve_height(self.shaper(), &mut shape, draw.stature)?;
@@ -367,73 +344,6 @@ impl<'g> EvalGenerator<'g> {
             canonical,
         })
     }
-
-    /// The weight macro, fat strength and muscle that give `bmi` at
-    /// `stature`, by bisection along one path on which the BMI grows: the
-    /// weight macro 0 → 1 at the drawn muscle, then the fat modifiers 0 → 1
-    /// at weight 1, then the muscle macro down to 0 (in these assets muscle
-    /// makes the weight macro act on the limbs instead of the trunk: at
-    /// muscle 0.6 a woman at weight 1 has BMI 22, at muscle 0 BMI 34, and 45
-    /// with the fat modifiers). Returns the nearest reachable point when the
-    /// BMI is out of reach.
-    fn solve_bmi(
-        &self,
-        shape: &ShapeParams,
-        details: &[(String, f32)],
-        stature: f32,
-        bmi: f64,
-    ) -> Result<BmiSolution, BodyError> {
-        let shaper = self.shaper();
-        let template = shaper.template();
-        let muscle = shape.macros.muscle;
-        let point = |s: f32| -> BmiSolution {
-            let s = s.clamp(0.0, 3.0);
-            BmiSolution {
-                weight: s.min(1.0),
-                fat: (s - 1.0).clamp(0.0, 1.0),
-                muscle: muscle * (3.0 - s).clamp(0.0, 1.0),
-            }
-        };
-        let bmi_at = |s: f32| -> Result<f64, BodyError> {
-            let mut shaped = shape.clone();
-            point(s).set(&mut shaped, details);
-            let reached = solve_height(shaper, &mut shaped, stature)?;
-            let body = template.body_mesh(&shaper.shape(&shaped)?)?;
-            Ok(bmi_of(&body, reached))
-        };
-        let (mut lo, mut hi) = (0.0f32, 3.0f32);
-        if bmi_at(lo)? >= bmi {
-            return Ok(point(lo));
-        }
-        if bmi_at(hi)? <= bmi {
-            return Ok(point(hi));
-        }
-        for _ in 0..12 {
-            let m = 0.5 * (lo + hi);
-            if bmi_at(m)? < bmi {
-                lo = m;
-            } else {
-                hi = m;
-            }
-        }
-        Ok(point(0.5 * (lo + hi)))
-    }
-}
-
-/// Where [`EvalGenerator::solve_bmi`] ends.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct BmiSolution {
-    weight: f32,
-    fat: f32,
-    muscle: f32,
-}
-
-impl BmiSolution {
-    fn set(&self, shape: &mut ShapeParams, details: &[(String, f32)]) {
-        shape.macros.weight = self.weight;
-        shape.macros.muscle = self.muscle;
-        shape.details = with_fat(details, self.fat);
-    }
 }
 
 /// Where [`write_subject_session`] puts the canonical ground truth, beside
@@ -469,15 +379,6 @@ pub fn write_subject_session(
     let bytes = encode_mesh_ply(&subject.canonical, PlyEncoding::BinaryLittleEndian)?;
     write_atomic(&path, &bytes).map_err(|source| ScanError::Io { path, source })?;
     Ok(manifest)
-}
-
-/// BMI (kg/m²) of a closed body mesh of stature `stature` (m).
-pub fn bmi_of(body: &TriMesh, stature: f32) -> f64 {
-    let h = f64::from(stature);
-    if h <= 0.0 {
-        return 0.0;
-    }
-    body.enclosed_volume() * BODY_DENSITY_KG_M3 / (h * h)
 }
 
 /// The stream of person `index` of band `band` of the population of `seed`.
@@ -578,17 +479,6 @@ fn draw_macros(rng: &mut ChaCha8Rng, band: EvalBand) -> MacroDraw {
     }
 }
 
-/// The mirror twin of a left/right modifier name, if it has one.
-fn twin(name: &str) -> Option<String> {
-    let (folder, stem) = name.split_once('/')?;
-    if let Some(rest) = stem.strip_prefix("l-") {
-        Some(format!("{folder}/r-{rest}"))
-    } else {
-        stem.strip_prefix("r-")
-            .map(|rest| format!("{folder}/l-{rest}"))
-    }
-}
-
 /// 10-18 modifiers of all 95: value N(0, 0.3) clamped to ±0.9 (moves,
 /// translations and valgus at half that); a left/right modifier comes with its
 /// twin at the same base value plus an independent N(0, 0.15) per side.
@@ -612,7 +502,7 @@ fn draw_details(rng: &mut ChaCha8Rng, all: &[String]) -> Vec<(String, f32)> {
         let side = |rng: &mut ChaCha8Rng| {
             (base + normal(rng, 0.0, 0.15 * scale)).clamp(-0.9 * scale, 0.9 * scale) as f32
         };
-        match twin(name).filter(|t| all.contains(t)) {
+        match mirror(name).filter(|t| all.contains(t)) {
             Some(t) => {
                 if chosen.iter().any(|(n, _)| *n == t) {
                     continue;
@@ -625,23 +515,6 @@ fn draw_details(rng: &mut ChaCha8Rng, all: &[String]) -> Vec<(String, f32)> {
         }
     }
     chosen
-}
-
-/// `details` with the fat modifiers added at strength `fat` (summed with any
-/// value the modifier already has, clamped to [−1, 1]).
-fn with_fat(details: &[(String, f32)], fat: f32) -> Vec<(String, f32)> {
-    let mut out = details.to_vec();
-    if fat <= 0.0 {
-        return out;
-    }
-    for (name, full) in FAT_MODIFIERS {
-        let add = full * fat;
-        match out.iter_mut().find(|(n, _)| n == name) {
-            Some((_, v)) => *v = (*v + add).clamp(-1.0, 1.0),
-            None => out.push((name.to_string(), add.clamp(-1.0, 1.0))),
-        }
-    }
-    out
 }
 
 struct PoseDraw {
@@ -690,10 +563,16 @@ fn draw_pose(rng: &mut ChaCha8Rng) -> PoseDraw {
         tags.push("elbows-bent".to_string());
     }
     if rng.random_bool(0.3) {
+        // A stride with both feet on the floor: one leg forward and the other
+        // back by the same angle, knees nearly straight (a bent front knee
+        // or an unequal stride would lift a foot off the floor).
         let front = rng.random_range(0..2usize);
-        p.hip_flexion[front] = rng.random_range(10.0..25.0);
-        p.knee_flexion[front] = rng.random_range(5.0..20.0);
-        p.hip_flexion[1 - front] = rng.random_range(-8.0..0.0);
+        let a = rng.random_range(8.0..18.0);
+        p.hip_flexion[front] = a;
+        p.hip_flexion[1 - front] = -a;
+        for side in 0..2 {
+            p.knee_flexion[side] = rng.random_range(0.0..4.0);
+        }
         tags.push("step".to_string());
     }
     p.torso_twist = normal(rng, 0.0, 8.0).clamp(-20.0, 20.0);
@@ -765,7 +644,7 @@ mod tests {
     }
 
     #[test]
-    fn twins_get_their_own_values_and_fat_adds_up() {
+    fn twins_get_their_own_values() {
         let all: Vec<String> = [
             "arms/l-upperarm-fat-decr|incr",
             "arms/r-upperarm-fat-decr|incr",
@@ -786,15 +665,5 @@ mod tests {
             }
         }
         assert!(differ > 40);
-        let fat = with_fat(&[("stomach/stomach-pregnant-decr|incr".into(), 0.5)], 0.75);
-        assert_eq!(fat.len(), FAT_MODIFIERS.len());
-        assert_eq!(fat[0].1, 1.0);
-        assert_eq!(
-            fat.iter()
-                .find(|(n, _)| n == "neck/neck-double-decr|incr")
-                .unwrap()
-                .1,
-            0.75
-        );
     }
 }

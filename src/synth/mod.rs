@@ -8,8 +8,9 @@
 //! - [`people`] makes posed synthetic adults (ground truth posed by the
 //!   163-bone rig with DQS);
 //! - [`scan`] records them as sessions with the ground truth beside them;
-//! - [`evaluation`] draws the accuracy benchmark's population, which lies
-//!   outside the body model's span by construction.
+//! - [`training`] draws the default body model's training population;
+//!   [`evaluation`] the accuracy benchmark's, which lies outside the model's
+//!   span by construction.
 
 pub mod analytic;
 pub mod evaluation;
@@ -18,3 +19,4 @@ pub mod people;
 pub mod raster;
 pub mod scan;
 pub mod sensor;
+pub mod training;

@@ -10,7 +10,7 @@ and the mean body's height for vertex models (tests/model_build.rs).
 import json, struct, sys, zlib
 import numpy as np
 
-DTYPES = {"f32": "<f4", "f64": "<f8", "u32": "<u4", "i32": "<i4", "u8": "u1"}
+DTYPES = {"f16": "<f2", "f32": "<f4", "f64": "<f8", "u32": "<u4", "i32": "<i4", "u8": "u1"}
 
 def read_model(path):
     b = open(path, "rb").read()

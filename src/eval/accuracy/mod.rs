@@ -40,7 +40,7 @@ use crate::model::Model;
 use crate::replay::{ReplayOptions, replay_session};
 use crate::synth::evaluation::{EVALUATION_SALT, EvalBand, EvalGenerator, write_subject_session};
 pub use score::PersonScore;
-use score::{Outcome, score_fit, truth_measurements};
+use score::{Outcome, Truth, score_fit};
 use serde::Serialize;
 use std::path::Path;
 use std::time::Instant;
@@ -141,6 +141,16 @@ pub fn run_accuracy(
             p.message.clone(),
         ));
     }
+    let encoding = model.local().ok_or_else(|| {
+        super::bad(
+            "model",
+            "encoding",
+            format!(
+                "the fit needs a local-encoding model, this one is `{}`",
+                model.kind().name()
+            ),
+        )
+    })?;
     let sessions = out.join("sessions");
     let replays = out.join("replays");
     for dir in [out, &sessions, &replays] {
@@ -173,13 +183,10 @@ pub fn run_accuracy(
         let synth_ms = t.elapsed().as_secs_f64() * 1e3;
         let outcome = match replay_session(&session_dir, model, &replay_dir, &options.replay) {
             Ok(report) => {
-                let truth = truth_measurements(&subject.canonical).map_err(|reason| {
-                    super::bad(format!("person {index}"), "truth measurements", reason)
-                })?;
+                let truth = Truth::new(&subject.mesh, &subject.canonical, encoding)
+                    .map_err(|reason| super::bad(format!("person {index}"), "truth", reason))?;
                 Outcome::Fitted(Box::new(score_fit(
                     &report,
-                    &subject.mesh,
-                    &subject.canonical,
                     &truth,
                     generator.trunk_vertices(),
                 )))

@@ -11,8 +11,13 @@
 //!   to the fitted surface; mean and p95 each. Unlike the per-vertex figure it
 //!   does not count sliding along the surface;
 //! - **canonical shape**: the fitted canonical body (`body_canonical.ply`)
-//!   against the truth's canonical body after the best rigid alignment of the
-//!   two (closed-form, [`crate::geom::align`]); mean, p95;
+//!   against the truth brought into the same canonical pose by the model's
+//!   own skeleton (the truth encoded with the model's local encoding and
+//!   decoded canonical: the shape a perfect fit would give), after the best
+//!   rigid alignment of the two (closed-form, [`crate::geom::align`]); mean,
+//!   p95. Against the truth's MakeHuman rest body too (`canonical_vs_rest`),
+//!   which adds the difference between that rest posture and the model's
+//!   canonical posture;
 //! - **measurements**: the replay's measurement set against the same
 //!   definitions taken on the truth's canonical body
 //!   ([`crate::measure::accuracy`]), each against its ISO 20685-1 allowance;
@@ -29,6 +34,8 @@ use crate::geom::TriMesh;
 use crate::geom::align::rigid_fit;
 use crate::measure::accuracy::compare;
 use crate::measure::{Measurements, measure_body};
+use crate::model::encoding::{Encoding, PoseTarget};
+use crate::model::local::LocalEncoding;
 use crate::render::distance::SurfaceDistance;
 use crate::replay::{BodyReport, Timings};
 use crate::synth::evaluation::EvalPerson;
@@ -104,8 +111,16 @@ pub struct FitScore {
     pub fit_to_truth_surface: Spread,
     /// Truth vertices to the fitted surface.
     pub truth_to_fit_surface: Spread,
-    /// Canonical bodies after rigid alignment, vertex by vertex.
+    /// The fitted canonical body against the truth brought into the same
+    /// canonical pose by the model's skeleton (encoded with the model's local
+    /// encoding, decoded canonical), after rigid alignment: the shape error
+    /// alone.
     pub canonical: Spread,
+    /// The fitted canonical body against the truth's own rest body
+    /// (MakeHuman's rest pose), after rigid alignment: shape plus the
+    /// difference between the person's rest posture and the model's
+    /// canonical posture.
+    pub canonical_vs_rest: Spread,
     /// Fitted − true stature (mm).
     pub stature_error_mm: f64,
     /// Turn about the vertical of the fit against the truth (degrees).
@@ -114,10 +129,13 @@ pub struct FitScore {
     pub fit_facing_deg: f64,
     /// A flip ([`FLIP_FACING_DEG`], [`FLIP_VERTEX_MM`]).
     pub flip: bool,
-    /// Every measurement.
+    /// Every measurement, against the truth's rest body.
     pub measurements: Vec<MeasurementScore>,
     /// How many measurements are within their allowance.
     pub within: usize,
+    /// Every measurement against the truth in the model's canonical pose
+    /// (the reference of [`FitScore::canonical`]).
+    pub measurements_model_canonical: Vec<MeasurementScore>,
     /// The replay's stage timings (ms).
     pub timings: Timings,
     /// The replay's warnings.
@@ -190,36 +208,36 @@ pub fn facing_error_deg(truth: &[Vec3], fitted: &[Vec3], trunk: &[usize]) -> f64
     forward.x.atan2(forward.z).to_degrees()
 }
 
-/// Scores a replay of `person` (truth meshes `truth_posed`, `truth_canonical`)
-/// that produced `report` (module docs). `trunk` are the body vertices of the
-/// trunk (for the facing).
-pub fn score_fit(
-    report: &BodyReport,
-    truth_posed: &TriMesh,
-    truth_canonical: &TriMesh,
-    truth_measurements: &Measurements,
-    trunk: &[usize],
-) -> FitScore {
-    let fitted = &report.fit.scan_mesh;
-    let vertex = Spread::of(&vertex_distances(&fitted.positions, &truth_posed.positions));
-    let fit_to_truth_surface = Spread::of(&surface_distances(truth_posed, &fitted.positions));
-    let truth_to_fit_surface = Spread::of(&surface_distances(fitted, &truth_posed.positions));
-    let canonical_fit = &report.fit.canonical_mesh;
-    let canonical = match rigid_fit(&canonical_fit.positions, &truth_canonical.positions) {
+/// The truth's references of one person: its posed body, its rest body, its
+/// body in the model's canonical pose, and the measurements of the last two.
+#[derive(Debug, Clone)]
+pub struct Truth<'t> {
+    /// The posed body (the scan's truth).
+    pub posed: &'t TriMesh,
+    /// The rest body (MakeHuman's rest pose).
+    pub rest: &'t TriMesh,
+    /// The body in the model's canonical pose.
+    pub model_canonical: TriMesh,
+    /// Measurements of the rest body.
+    pub rest_measurements: Measurements,
+    /// Measurements of the model-canonical body.
+    pub model_canonical_measurements: Measurements,
+}
+
+/// Vertex distances after the best rigid alignment of `fitted` onto `truth`.
+fn aligned(fitted: &TriMesh, truth: &TriMesh) -> Spread {
+    match rigid_fit(&fitted.positions, &truth.positions) {
         Some(t) => {
-            let moved: Vec<Vec3> = canonical_fit
-                .positions
-                .iter()
-                .map(|&p| t.apply_point(p))
-                .collect();
-            Spread::of(&vertex_distances(&moved, &truth_canonical.positions))
+            let moved: Vec<Vec3> = fitted.positions.iter().map(|&p| t.apply_point(p)).collect();
+            Spread::of(&vertex_distances(&moved, &truth.positions))
         }
-        None => Spread::of(&vertex_distances(
-            &canonical_fit.positions,
-            &truth_canonical.positions,
-        )),
-    };
-    let measurements: Vec<MeasurementScore> = compare(truth_measurements, &report.measurements)
+        None => Spread::of(&vertex_distances(&fitted.positions, &truth.positions)),
+    }
+}
+
+/// Every measurement of `measured` against `reference`.
+fn measurement_scores(reference: &Measurements, measured: &Measurements) -> Vec<MeasurementScore> {
+    compare(reference, measured)
         .map(|acc| {
             acc.rows
                 .iter()
@@ -233,7 +251,23 @@ pub fn score_fit(
                 })
                 .collect()
         })
-        .unwrap_or_default();
+        .unwrap_or_default()
+}
+
+/// Scores a replay that produced `report` against `truth` (module docs).
+/// `trunk` are the body vertices of the trunk (for the facing).
+pub fn score_fit(report: &BodyReport, truth: &Truth<'_>, trunk: &[usize]) -> FitScore {
+    let truth_posed = truth.posed;
+    let fitted = &report.fit.scan_mesh;
+    let vertex = Spread::of(&vertex_distances(&fitted.positions, &truth_posed.positions));
+    let fit_to_truth_surface = Spread::of(&surface_distances(truth_posed, &fitted.positions));
+    let truth_to_fit_surface = Spread::of(&surface_distances(fitted, &truth_posed.positions));
+    let canonical_fit = &report.fit.canonical_mesh;
+    let canonical = aligned(canonical_fit, &truth.model_canonical);
+    let canonical_vs_rest = aligned(canonical_fit, truth.rest);
+    let measurements = measurement_scores(&truth.rest_measurements, &report.measurements);
+    let measurements_model_canonical =
+        measurement_scores(&truth.model_canonical_measurements, &report.measurements);
     let stature_error_mm = measurements
         .iter()
         .find(|m| m.id == "stature")
@@ -245,21 +279,45 @@ pub fn score_fit(
         fit_to_truth_surface,
         truth_to_fit_surface,
         canonical,
+        canonical_vs_rest,
         stature_error_mm,
         facing_error_deg: facing,
         fit_facing_deg: report.fit.facing_deg,
         flip,
         within: measurements.iter().filter(|m| m.within).count(),
         measurements,
+        measurements_model_canonical,
         timings: report.timings.clone(),
         warnings: report.warnings.clone(),
     }
 }
 
-/// The truth's measurements (on its canonical body), or why they could not
-/// be taken.
-pub fn truth_measurements(truth_canonical: &TriMesh) -> Result<Measurements, String> {
-    measure_body(truth_canonical).map_err(|e| e.to_string())
+impl<'t> Truth<'t> {
+    /// The references of a person whose posed body is `posed` and rest body
+    /// `rest`, with `encoding` the model's local encoding (the skeleton that
+    /// brings the truth into the model's canonical pose). Errors name what
+    /// failed.
+    pub fn new(
+        posed: &'t TriMesh,
+        rest: &'t TriMesh,
+        encoding: &LocalEncoding,
+    ) -> Result<Truth<'t>, String> {
+        let encoded = encoding
+            .encode(&posed.positions)
+            .map_err(|e| e.to_string())?;
+        let canonical = encoding
+            .decode(&encoded.features, PoseTarget::Canonical)
+            .map_err(|e| e.to_string())?;
+        let model_canonical = TriMesh::new(canonical, rest.triangles.clone());
+        Ok(Truth {
+            posed,
+            rest,
+            rest_measurements: measure_body(rest).map_err(|e| format!("rest body: {e}"))?,
+            model_canonical_measurements: measure_body(&model_canonical)
+                .map_err(|e| format!("model-canonical body: {e}"))?,
+            model_canonical,
+        })
+    }
 }
 
 #[cfg(test)]

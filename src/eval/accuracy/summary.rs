@@ -8,7 +8,7 @@
 //! beside it. Failed replays count in `failures` and in no distance figure;
 //! a measurement's share within is over the fitted people.
 
-use super::score::{PersonScore, Spread, percentile_sorted};
+use super::score::{FitScore, MeasurementScore, PersonScore, Spread, percentile_sorted};
 use serde::Serialize;
 
 /// A statistic over people: mean, median, worst (largest), and how many.
@@ -107,8 +107,11 @@ pub struct Summary {
     pub fit_to_truth_mean_mm: OverPeople,
     /// Per-person mean distance of truth vertices to the fitted surface (mm).
     pub truth_to_fit_mean_mm: OverPeople,
-    /// Per-person mean canonical error after rigid alignment (mm).
+    /// Per-person mean canonical error after rigid alignment, against the
+    /// truth in the model's canonical pose (mm).
     pub canonical_mean_mm: OverPeople,
+    /// The same against the truth's rest body (mm).
+    pub canonical_vs_rest_mean_mm: OverPeople,
     /// |stature error| (mm).
     pub stature_abs_error_mm: OverPeople,
     /// Share of fitted people with |stature error| ≤ 10 mm.
@@ -117,12 +120,61 @@ pub struct Summary {
     pub stature_within_4mm: f64,
     /// |facing error| (degrees).
     pub facing_abs_error_deg: OverPeople,
-    /// Share of all (person, measurement) pairs within their allowance.
+    /// Share of all (person, measurement) pairs within their allowance
+    /// (against the truth's rest body).
     pub share_within: f64,
     /// Per measurement, in definition order.
     pub measurements: Vec<MeasurementSummary>,
+    /// The share within against the truth in the model's canonical pose.
+    pub share_within_model_canonical: f64,
+    /// Per measurement against the truth in the model's canonical pose.
+    pub measurements_model_canonical: Vec<MeasurementSummary>,
     /// Stage-time medians.
     pub timings: TimingSummary,
+}
+
+/// Per measurement (in first-seen order) and overall, the shares within of
+/// the measurement list `pick` selects.
+fn per_measurement(
+    fits: &[&FitScore],
+    pick: &dyn Fn(&FitScore) -> &Vec<MeasurementScore>,
+) -> (Vec<MeasurementSummary>, f64) {
+    let mut ids: Vec<(&'static str, f64)> = Vec::new();
+    for f in fits {
+        for m in pick(f) {
+            if !ids.iter().any(|(id, _)| *id == m.id) {
+                ids.push((m.id, m.allowance_mm));
+            }
+        }
+    }
+    let rows = ids
+        .iter()
+        .map(|&(id, allowance_mm)| {
+            let errs: Vec<(f64, bool)> = fits
+                .iter()
+                .flat_map(|f| pick(f).iter().filter(|m| m.id == id))
+                .map(|m| (m.error_mm, m.within))
+                .collect();
+            let n = errs.len();
+            let mut abs: Vec<f64> = errs.iter().map(|e| e.0.abs()).collect();
+            abs.sort_by(f64::total_cmp);
+            MeasurementSummary {
+                id,
+                allowance_mm,
+                share_within: errs.iter().filter(|e| e.1).count() as f64 / n.max(1) as f64,
+                bias_mm: errs.iter().map(|e| e.0).sum::<f64>() / n.max(1) as f64,
+                mean_abs_mm: abs.iter().sum::<f64>() / n.max(1) as f64,
+                p95_abs_mm: percentile_sorted(&abs, 0.95),
+                n,
+            }
+        })
+        .collect();
+    let pairs: usize = fits.iter().map(|f| pick(f).len()).sum();
+    let within: usize = fits
+        .iter()
+        .map(|f| pick(f).iter().filter(|m| m.within).count())
+        .sum();
+    (rows, within as f64 / pairs.max(1) as f64)
 }
 
 fn median(values: impl IntoIterator<Item = f64>) -> f64 {
@@ -148,54 +200,24 @@ pub fn summarise(scores: &[PersonScore]) -> Summary {
         .filter(|s| s.fit().is_some_and(|f| f.flip))
         .map(|s| s.person.index)
         .collect();
-    let over =
-        |f: &dyn Fn(&super::score::FitScore) -> f64| OverPeople::of(fits.iter().map(|s| f(s)));
-    let spread = |f: &dyn Fn(&super::score::FitScore) -> Spread| -> (OverPeople, OverPeople) {
+    let over = |f: &dyn Fn(&FitScore) -> f64| OverPeople::of(fits.iter().map(|s| f(s)));
+    let spread = |f: &dyn Fn(&FitScore) -> Spread| -> (OverPeople, OverPeople) {
         (
             OverPeople::of(fits.iter().map(|s| f(s).mean_mm)),
             OverPeople::of(fits.iter().map(|s| f(s).p95_mm)),
         )
     };
     let (vertex_mean_mm, vertex_p95_mm) = spread(&|s| s.vertex);
-    let share = |pred: &dyn Fn(&super::score::FitScore) -> bool| {
+    let share = |pred: &dyn Fn(&FitScore) -> bool| {
         if fits.is_empty() {
             0.0
         } else {
             fits.iter().filter(|s| pred(s)).count() as f64 / fits.len() as f64
         }
     };
-    let mut ids: Vec<(&'static str, f64)> = Vec::new();
-    for f in &fits {
-        for m in &f.measurements {
-            if !ids.iter().any(|(id, _)| *id == m.id) {
-                ids.push((m.id, m.allowance_mm));
-            }
-        }
-    }
-    let measurements: Vec<MeasurementSummary> = ids
-        .iter()
-        .map(|&(id, allowance_mm)| {
-            let errs: Vec<(f64, bool)> = fits
-                .iter()
-                .flat_map(|f| f.measurements.iter().filter(|m| m.id == id))
-                .map(|m| (m.error_mm, m.within))
-                .collect();
-            let n = errs.len();
-            let mut abs: Vec<f64> = errs.iter().map(|e| e.0.abs()).collect();
-            abs.sort_by(f64::total_cmp);
-            MeasurementSummary {
-                id,
-                allowance_mm,
-                share_within: errs.iter().filter(|e| e.1).count() as f64 / n.max(1) as f64,
-                bias_mm: errs.iter().map(|e| e.0).sum::<f64>() / n.max(1) as f64,
-                mean_abs_mm: abs.iter().sum::<f64>() / n.max(1) as f64,
-                p95_abs_mm: percentile_sorted(&abs, 0.95),
-                n,
-            }
-        })
-        .collect();
-    let pairs: usize = fits.iter().map(|f| f.measurements.len()).sum();
-    let within: usize = fits.iter().map(|f| f.within).sum();
+    let (measurements, share_within) = per_measurement(&fits, &|f| &f.measurements);
+    let (measurements_model_canonical, share_within_model_canonical) =
+        per_measurement(&fits, &|f| &f.measurements_model_canonical);
     Summary {
         people: scores.len(),
         fitted: fits.len(),
@@ -206,12 +228,15 @@ pub fn summarise(scores: &[PersonScore]) -> Summary {
         fit_to_truth_mean_mm: spread(&|s| s.fit_to_truth_surface).0,
         truth_to_fit_mean_mm: spread(&|s| s.truth_to_fit_surface).0,
         canonical_mean_mm: spread(&|s| s.canonical).0,
+        canonical_vs_rest_mean_mm: spread(&|s| s.canonical_vs_rest).0,
         stature_abs_error_mm: over(&|s| s.stature_error_mm.abs()),
         stature_within_10mm: share(&|s| s.stature_error_mm.abs() <= 10.0),
         stature_within_4mm: share(&|s| s.stature_error_mm.abs() <= 4.0),
         facing_abs_error_deg: over(&|s| s.facing_error_deg.abs()),
-        share_within: within as f64 / pairs.max(1) as f64,
+        share_within,
         measurements,
+        share_within_model_canonical,
+        measurements_model_canonical,
         timings: TimingSummary {
             synth_ms: median(scores.iter().map(|s| s.synth_ms)),
             merge_ms: median(fits.iter().map(|f| f.timings.merge_ms)),

@@ -27,12 +27,24 @@
 //! concurrently; their results are compared in option order, so the fit
 //! does not depend on the scheduling.
 
+mod limbs;
+mod options;
+mod start;
+
+pub use limbs::LimbChoice;
+use options::check_options;
+pub use options::{
+    DEFAULT_SHAPE_PRIOR_POINTS_REF, FEET_AGREEMENT_DEG, FitOptions, LIMB_SECOND_LOOK_GAIN,
+    RunScore, SECOND_LOOK_ITERATIONS, SHAPE_PRIOR_MIN_SCALE, StageKind, StageOptions,
+};
+
 use super::FitModel;
 use super::correspond::{PairOptions, Pairs, ScanData, make_pairs_with};
 use super::error::FitError;
+use super::evidence::{FeetEvidence, feet_facing};
 use super::jacobian::{Evaluator, FitState, ParamLayout};
 use super::lm::{add_priors, damped_step, data_normal_equations};
-use super::prior::{AxisRanges, JointLimits, PriorWeights, prior_energy, prior_residuals};
+use super::prior::{AxisRanges, PriorWeights, prior_energy, prior_residuals};
 use super::stats::{ResidualStats, model_to_scan_mean, one_rings, residual_stats, vertex_normals};
 use crate::geom::{KdTree, PointCloud, TriMesh};
 use crate::model::instance::InstancePose;
@@ -43,255 +55,15 @@ use serde::Serialize;
 use std::borrow::Cow;
 use std::time::Instant;
 
-/// What a stage frees.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum StageKind {
-    /// Root head and root rotation only.
-    Rigid,
-    /// Rigid plus every free bone.
-    Pose,
-    /// Pose plus the shape coefficients.
-    PoseShape,
-}
-
-/// One stage of the schedule.
-#[derive(Debug, Clone, PartialEq)]
-pub struct StageOptions {
-    /// What it frees.
-    pub kind: StageKind,
-    /// Outer iterations (pair refreshes) at most.
-    pub iterations: usize,
-    /// Iterations over which distances and weights are annealed.
-    pub anneal: usize,
-    /// Pair distance bound (m), from → to.
-    pub max_dist: [f64; 2],
-    /// Prior weights, from → to (geometric).
-    pub prior: [PriorWeights; 2],
-    /// This stage's Tukey threshold factor (multiplies
-    /// [`FitOptions::kernel_factor`]).
+/// One of the fit's concurrent runs after the first stage.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RunReport {
+    /// The pose stage's Tukey scale.
     pub kernel_scale: f64,
-    /// The stage pairs every `sample_stride`-th model sample and scan
-    /// sample (≥ 1; 1: all of [`FitOptions::model_samples`] and
-    /// [`FitOptions::scan_samples`]).
-    pub sample_stride: usize,
-}
-
-/// How to fit.
-#[derive(Debug, Clone, PartialEq)]
-pub struct FitOptions {
-    /// Shape coefficients fitted (the first PCA components).
-    pub components: usize,
-    /// Model vertices sampled for pairs.
-    pub model_samples: usize,
-    /// Model vertices sampled evenly by surface area (each vertex's share
-    /// of its triangles' areas on the mean body) instead of evenly by index.
-    /// The template's hands and face are finely tessellated: by index, the
-    /// fingers hold a large share of the samples for little surface.
-    pub area_sampling: bool,
-    /// Data-term weights per body region: `(bone, w)` multiplies the pairs of
-    /// every sampled vertex whose dominant bone is `bone` or in its subtree
-    /// (the deepest listed ancestor wins); unlisted regions weigh 1.
-    pub region_weights: Vec<(String, f64)>,
-    /// Scan points queried scan → model.
-    pub scan_samples: usize,
-    /// Scan points kept in the kd-tree (an even subsample of the cloud).
-    pub scan_points: usize,
-    /// Pairs whose normals differ more are dropped (degrees).
-    pub max_normal_angle_deg: f64,
-    /// Tukey threshold as a multiple of the current distance bound.
-    pub kernel_factor: f64,
-    /// `λ_pt` (point-to-point beside point-to-plane).
-    pub point_weight: f64,
-    /// Residual scale σ of the data energy (m).
-    pub sigma: f64,
-    /// Weight of scan → model pairs.
-    pub scan_to_model_weight: f64,
-    /// Bones not fitted: they follow their parents at their start rotation
-    /// ([`FitOptions::start_rotations`], the model's mean pose in the
-    /// replay; the canonical rotation without one): by default the hip
-    /// links, toes, finger bases, fingers and thumbs.
-    /// [`FitOptions::distal_free`] fits all but the fingers.
-    pub frozen_bones: Vec<String>,
-    /// Local rotations (relative to the canonical structure, one per bone)
-    /// the fit starts from; frozen bones keep theirs. `None`: the canonical
-    /// pose. The root's entry is ignored (the facing sets it).
-    pub start_rotations: Option<Vec<DQuat>>,
-    /// Joint limits of the pose prior.
-    pub limits: JointLimits,
-    /// Facings about +Y tried at the start (degrees; 0 = facing +Z).
-    pub facings_deg: Vec<f64>,
-    /// Iterations of the first stage run per facing trial (its annealing
-    /// shortened in proportion); the kept facing then runs the whole first
-    /// stage.
-    pub facing_iterations: usize,
-    /// The facing trials (their short first stage and their score) use
-    /// every `facing_subsample`-th model sample and scan sample (≥ 1; 1:
-    /// all). Only the choice of facing depends on it: the kept facing
-    /// restarts from its initial state with every sample.
-    pub facing_subsample: usize,
-    /// The schedule.
-    pub stages: Vec<StageOptions>,
-    /// Alternative Tukey scales of the second stage (the pose stage),
-    /// tried besides its own `kernel_scale`: after the first stage the rest
-    /// of the schedule runs once per scale from the same state, and the
-    /// result whose model → scan mean distance is lowest is kept (a wider
-    /// kernel escapes some local minima of the hands on complete clouds; on
-    /// sparse noisy clouds it admits outliers: docs/fit.md). Empty: one
-    /// run.
-    pub pose_kernel_alternatives: Vec<f64>,
-    /// Evidence-scaled shape prior: `Some(n_ref)` multiplies the shape
-    /// weights `λ_β` of every stage by `min(1, (n_ref / n)²)`, at least
-    /// [`SHAPE_PRIOR_MIN_SCALE`], `n` the number of points of the scan (all
-    /// of them, before [`FitOptions::scan_points`] subsamples). The data
-    /// term is a mean over a fixed number of sampled pairs, so on its own
-    /// the prior weighs the same against a dense six-view cloud as against
-    /// a sparse one; a MAP estimate with independent points would relax it
-    /// as `1 / n`. Measured (docs/fit.md, "Shape prior"): a dense 640×480
-    /// cloud fits markedly better with a tenth to a fifth of the weights,
-    /// while at 320×240 even half of them costs the fit's repeatability
-    /// between two poses (stature 5.6 mm apart), hence no relaxation below
-    /// `n_ref` points and the steeper square law above. `None`: the stage
-    /// weights as given.
-    pub shape_prior_points_ref: Option<f64>,
-    /// Convergence: the largest step component (m, rad, std) below this.
-    pub step_tolerance: f64,
-    /// Convergence: after annealing, [`FitOptions::energy_patience`]
-    /// accepted steps in a row that each lower the energy (with their
-    /// pairs) by less than this fraction of it, `(E₀ − E₁) < tol · E₀`.
-    /// 0: off.
-    pub energy_tolerance: f64,
-    /// Consecutive small-gain steps that end a stage (≥ 1).
-    pub energy_patience: usize,
-    /// Truncation τ of the facing score (m).
-    pub facing_tau: f64,
-    /// Scan points within this distance of the fitted mesh are inliers (m).
-    pub inlier_threshold: f64,
-    /// Plausibility: the fit is refused when the scan → model mean exceeds
-    /// this (m) ...
-    pub plausible_mean: f64,
-    /// ... or the inlier fraction is below this.
-    pub plausible_inliers: f64,
-}
-
-/// The default [`FitOptions::shape_prior_points_ref`]: the six-view
-/// 640×480 demo session's merged cloud (≈ 154,000 points) gets 0.19 of the
-/// stage weights; clouds of ≤ 67,000 points (the 320×240 and 160×120
-/// fixtures: ≈ 57,000 and 11,600) keep them (docs/fit.md, "Shape prior").
-pub const DEFAULT_SHAPE_PRIOR_POINTS_REF: f64 = 67_000.0;
-
-/// The smallest evidence-scaled shape-prior factor
-/// ([`FitOptions::shape_prior_points_ref`]).
-pub const SHAPE_PRIOR_MIN_SCALE: f64 = 0.05;
-
-fn pw(shape: f64, pose: f64, limits: f64) -> PriorWeights {
-    PriorWeights {
-        shape,
-        pose,
-        limits,
-    }
-}
-
-impl FitOptions {
-    /// The distal chains fitted: finger bases, thumbs, toes and hip links
-    /// free (only `LeftHandFinger1` / `RightHandFinger1` frozen), model
-    /// samples spread by surface area, scan → model pairs weighted 2.
-    /// Measured on the demo session (docs/fit.md): with the test model of
-    /// `tests/fit.rs` (its own joint regressor) 11.22 / 30.84 → 7.52 / 14.43
-    /// mm mean / p95; with the embedded default model (the assets' encoder)
-    /// it is *worse* than [`FitOptions::default`] (18.45 / 50.22 → 19.28 /
-    /// 45.47 mm with the LARAP-built model, 11.47 / 45.99 → 14.93 / 49.17
-    /// with the generated-mesh model), so it is not the default.
-    pub fn distal_free() -> FitOptions {
-        FitOptions {
-            area_sampling: true,
-            scan_to_model_weight: 2.0,
-            frozen_bones: ["LeftHandFinger1", "RightHandFinger1"]
-                .iter()
-                .map(|s| (*s).to_string())
-                .collect(),
-            ..FitOptions::default()
-        }
-    }
-}
-
-impl Default for FitOptions {
-    /// The measured defaults for the embedded default model (`docs/fit.md`):
-    /// the distal chains frozen in the model's rest pose, samples by vertex
-    /// index, both pair directions weighted 1.
-    fn default() -> Self {
-        FitOptions {
-            components: 20,
-            model_samples: 2500,
-            area_sampling: false,
-            region_weights: Vec::new(),
-            scan_samples: 3000,
-            scan_points: 30_000,
-            max_normal_angle_deg: 60.0,
-            kernel_factor: 1.0,
-            point_weight: 0.1,
-            sigma: 0.01,
-            scan_to_model_weight: 1.0,
-            frozen_bones: [
-                "LHipJoint",
-                "RHipJoint",
-                "LeftToeBase",
-                "RightToeBase",
-                "LeftFingerBase",
-                "RightFingerBase",
-                "LeftHandFinger1",
-                "RightHandFinger1",
-                "LThumb",
-                "RThumb",
-            ]
-            .iter()
-            .map(|s| (*s).to_string())
-            .collect(),
-            start_rotations: None,
-            limits: JointLimits::default(),
-            facings_deg: vec![0.0, 90.0, 180.0, 270.0],
-            facing_iterations: 5,
-            facing_subsample: 4,
-            stages: vec![
-                StageOptions {
-                    kind: StageKind::Rigid,
-                    iterations: 12,
-                    anneal: 8,
-                    max_dist: [0.20, 0.06],
-                    prior: [pw(0.0, 0.0, 0.0); 2],
-                    kernel_scale: 1.0,
-                    sample_stride: 1,
-                },
-                StageOptions {
-                    kind: StageKind::Pose,
-                    iterations: 15,
-                    anneal: 10,
-                    max_dist: [0.08, 0.03],
-                    prior: [pw(0.0, 1e-1, 10.0), pw(0.0, 1e-2, 10.0)],
-                    kernel_scale: 1.0,
-                    sample_stride: 1,
-                },
-                StageOptions {
-                    kind: StageKind::PoseShape,
-                    iterations: 50,
-                    anneal: 15,
-                    max_dist: [0.04, 0.015],
-                    prior: [pw(1e-2, 1e-2, 10.0), pw(1e-3, 1e-3, 10.0)],
-                    kernel_scale: 1.0,
-                    sample_stride: 1,
-                },
-            ],
-            pose_kernel_alternatives: vec![1.5],
-            shape_prior_points_ref: Some(DEFAULT_SHAPE_PRIOR_POINTS_REF),
-            step_tolerance: 1e-4,
-            energy_tolerance: 2e-4,
-            energy_patience: 1,
-            facing_tau: 0.05,
-            inlier_threshold: 0.01,
-            plausible_mean: 0.03,
-            plausible_inliers: 0.5,
-        }
-    }
+    /// Whether it started from the limb search's result.
+    pub limb_searched: bool,
+    /// Its score ([`FitOptions::run_score`]).
+    pub score: f64,
 }
 
 /// Why a stage (or the fit) stopped.
@@ -342,6 +114,15 @@ pub struct FitResult {
     pub facing_deg: f64,
     /// Facing scores tried `(degrees, score)`.
     pub facing_scores: Vec<(f64, f64)>,
+    /// What the feet said about the facing (with [`FitOptions::facing_evidence`]).
+    pub facing_evidence: Option<FeetEvidence>,
+    /// The shape the fit started from (β, standard deviations).
+    pub start_beta: Vec<f64>,
+    /// What the limb search chose ([`FitOptions::limb_search`]).
+    pub limb_search: Vec<LimbChoice>,
+    /// What the second look chose, when it moved a limb and the last stage
+    /// ran again ([`FitOptions::limb_second_look`]); empty otherwise.
+    pub limb_second_look: Vec<LimbChoice>,
     /// Fitted body in the scan pose (world m, model triangles).
     pub scan_mesh: TriMesh,
     /// Fitted body in the canonical pose (body positions, m).
@@ -353,6 +134,9 @@ pub struct FitResult {
     /// Pose-stage kernel scales tried `(scale, model → scan mean m)`, the
     /// kept one lowest ([`FitOptions::pose_kernel_alternatives`]).
     pub pose_kernel_scores: Vec<(f64, f64)>,
+    /// Every concurrent run, in the order tried: its kernel scale, its start
+    /// and its score ([`FitOptions::run_score`]); the kept one scores lowest.
+    pub runs: Vec<RunReport>,
     /// Why the last stage stopped.
     pub termination: Termination,
     /// Initialisation and facing trials (ms).
@@ -391,118 +175,6 @@ fn check_scan(scan: &PointCloud) -> Result<&[Vec3], FitError> {
     Ok(normals)
 }
 
-fn check_options(o: &FitOptions) -> Result<(), FitError> {
-    let bad = |field: String, expected: &'static str, got: String| {
-        Err(FitError::Option {
-            field,
-            expected,
-            got,
-        })
-    };
-    let pos = |x: f64| x.is_finite() && x > 0.0;
-    if o.model_samples == 0 || o.scan_samples == 0 || o.scan_points == 0 {
-        return bad(
-            "model_samples / scan_samples / scan_points".into(),
-            "≥ 1",
-            format!(
-                "{} / {} / {}",
-                o.model_samples, o.scan_samples, o.scan_points
-            ),
-        );
-    }
-    if o.facing_subsample == 0 {
-        return bad("facing_subsample".into(), "≥ 1", "0".into());
-    }
-    if o.energy_patience == 0 {
-        return bad("energy_patience".into(), "≥ 1", "0".into());
-    }
-    for (name, v) in [
-        ("sigma", o.sigma),
-        ("kernel_factor", o.kernel_factor),
-        ("facing_tau", o.facing_tau),
-        ("inlier_threshold", o.inlier_threshold),
-        ("step_tolerance", o.step_tolerance),
-    ] {
-        if !pos(v) {
-            return bad(name.into(), "a positive finite number", v.to_string());
-        }
-    }
-    if !(o.energy_tolerance.is_finite() && o.energy_tolerance >= 0.0) {
-        return bad(
-            "energy_tolerance".into(),
-            "a finite number ≥ 0",
-            o.energy_tolerance.to_string(),
-        );
-    }
-    if let Some(k) = o.pose_kernel_alternatives.iter().find(|k| !pos(**k)) {
-        return bad(
-            "pose_kernel_alternatives".into(),
-            "positive finite scales",
-            k.to_string(),
-        );
-    }
-    if let Some(r) = o.shape_prior_points_ref.filter(|r| !pos(*r)) {
-        return bad(
-            "shape_prior_points_ref".into(),
-            "a positive finite point count or none",
-            r.to_string(),
-        );
-    }
-    if o.facings_deg.is_empty() || o.facings_deg.iter().any(|f| !f.is_finite()) {
-        return bad(
-            "facings_deg".into(),
-            "at least one finite angle",
-            format!("{:?}", o.facings_deg),
-        );
-    }
-    if let Some((bone, w)) = o
-        .region_weights
-        .iter()
-        .find(|(_, w)| !(w.is_finite() && *w >= 0.0))
-    {
-        return bad(
-            format!("region_weights[{bone}]"),
-            "a finite weight ≥ 0",
-            w.to_string(),
-        );
-    }
-    if o.stages.is_empty() {
-        return bad("stages".into(), "at least one stage", "none".into());
-    }
-    for (i, s) in o.stages.iter().enumerate() {
-        if s.iterations == 0 || !s.max_dist.iter().all(|d| pos(*d)) {
-            return bad(
-                format!("stages[{i}]"),
-                "iterations ≥ 1 and positive distances",
-                format!("{} iterations, max_dist {:?}", s.iterations, s.max_dist),
-            );
-        }
-        if s.sample_stride == 0 {
-            return bad(format!("stages[{i}].sample_stride"), "≥ 1", "0".into());
-        }
-        if !pos(s.kernel_scale) {
-            return bad(
-                format!("stages[{i}].kernel_scale"),
-                "a positive finite number",
-                s.kernel_scale.to_string(),
-            );
-        }
-        for p in &s.prior {
-            if ![p.shape, p.pose, p.limits]
-                .iter()
-                .all(|w| w.is_finite() && *w >= 0.0)
-            {
-                return bad(
-                    format!("stages[{i}].prior"),
-                    "finite weights ≥ 0",
-                    format!("{p:?}"),
-                );
-            }
-        }
-    }
-    Ok(())
-}
-
 /// The evidence-scaled shape-prior factor `min(1, (n_ref / n)²)`, at least
 /// [`SHAPE_PRIOR_MIN_SCALE`], for a scan of `n` points
 /// ([`FitOptions::shape_prior_points_ref`]).
@@ -534,6 +206,8 @@ fn strided(n: usize, k: usize) -> Vec<usize> {
 struct Problem<'e, 'a> {
     ev: &'e Evaluator<'a>,
     scan: ScanData,
+    /// β of every start state.
+    start_beta: Vec<f64>,
     samples: Vec<usize>,
     sample_weights: Vec<f64>,
     free_bones: Vec<usize>,
@@ -756,7 +430,7 @@ impl Problem<'_, '_> {
         pose.local_rotations[0] = (q_root.inverse() * turn * q_root).normalize();
         let mut state = FitState {
             pose,
-            beta: vec![0.0; self.ev.components()],
+            beta: self.start_beta.clone(),
         };
         let posed = self.ev.pose(&state)?;
         let verts = self.ev.vertices(&posed);
@@ -904,6 +578,7 @@ fn fit_impl(
         strided(ev.vertex_count(), options.model_samples)
     };
     let mut problem = Problem {
+        start_beta: vec![0.0; ev.components()],
         ev: &ev,
         scan: ScanData {
             positions,
@@ -916,6 +591,27 @@ fn fit_impl(
         free_bones,
         limits: options.limits.resolve(&emb.bone_names),
         options,
+    };
+    if options.stature_start && start.is_none() {
+        problem.start_beta = problem.stature_start_beta()?;
+    }
+    let facing_evidence = if options.facing_evidence {
+        feet_facing(&scan.positions, 0.0)
+    } else {
+        None
+    };
+    // Feet that disagree (one foot turned out, a foot off the floor) give a
+    // wider fan of trials.
+    let facings: Vec<f64> = match &facing_evidence {
+        Some(e) if e.disagreement_deg <= FEET_AGREEMENT_DEG => [-1.0, 0.0, 1.0]
+            .iter()
+            .map(|k| e.yaw_deg + k * options.facing_spread_deg)
+            .collect(),
+        Some(e) => [-2.0, -1.0, 0.0, 1.0, 2.0]
+            .iter()
+            .map(|k| e.yaw_deg + k * options.facing_spread_deg)
+            .collect(),
+        None => options.facings_deg.clone(),
     };
     // Facings: a short first stage from each; keep the best score.
     let first = &options.stages[0];
@@ -954,8 +650,7 @@ fn fit_impl(
     // trial are too small to fill two cores), then kept in facing order so
     // the choice does not depend on the scheduling.
     let trials: Vec<Result<(f64, f64), FitError>> = if start.is_none() {
-        options
-            .facings_deg
+        facings
             .par_iter()
             .map(|&facing| {
                 let mut state = problem.initial_state(facing)?;
@@ -992,6 +687,12 @@ fn fit_impl(
                 reason: "the schedule has no stage".into(),
             })?;
     stages.push(problem.run_stage(&mut state, first_stage)?);
+    let unsearched = state.clone();
+    let limb_search = if options.limb_search && start.is_none() {
+        problem.search_limbs(&mut state)?
+    } else {
+        Vec::new()
+    };
     let rings = one_rings(ev.vertex_count(), model.triangles);
     let stat_points: Vec<Vec3> = strided(problem.scan.positions.len(), 20_000)
         .into_iter()
@@ -1001,9 +702,27 @@ fn fit_impl(
         .shape_prior_points_ref
         .map_or(1.0, |n_ref| shape_prior_scale(scan.positions.len(), n_ref));
     let mut stats_ms = 0.0;
-    let mut scales = vec![rest.first().map_or(1.0, |s| s.kernel_scale)];
+    // The runs: (start, pose-stage kernel scale, whether the start is the
+    // limb search's). The searched start with the stage's own scale and each
+    // alternative scale; and, when the search moved a limb, the start before
+    // it with the stage's own scale (a limb held close to the trunk can fool
+    // the search's score; the full fit decides).
+    let own_scale = rest.first().map_or(1.0, |s| s.kernel_scale);
+    let mut starts: Vec<(&FitState, f64, bool)> =
+        vec![(&state, own_scale, !limb_search.is_empty())];
     if !rest.is_empty() {
-        scales.extend(options.pose_kernel_alternatives.iter().copied());
+        starts.extend(
+            options
+                .pose_kernel_alternatives
+                .iter()
+                .map(|&k| (&state, k, !limb_search.is_empty())),
+        );
+    }
+    let limbs_moved = limb_search
+        .iter()
+        .any(|c| c.abduction_deg != 0.0 || c.flexion_deg != 0.0 || c.bend_deg != 0.0);
+    if limbs_moved && options.keep_unsearched_run && !rest.is_empty() {
+        starts.push((&unsearched, own_scale, false));
     }
     // The rest of the schedule runs once per pose-stage kernel scale from
     // the first stage's state; the model → scan mean of each result picks
@@ -1011,11 +730,18 @@ fn fit_impl(
     // The runs are independent: they run concurrently (on the booth's two
     // cores the fit's inner loops alone keep about 1.5 busy), then are
     // compared in scale order, so the choice does not depend on scheduling.
-    type Run = (FitState, Vec<StageReport>, Vec<DVec3>, f64, f64);
-    let runs: Vec<Result<Run, FitError>> = scales
+    type Run = (
+        FitState,
+        Vec<StageReport>,
+        Vec<LimbChoice>,
+        Vec<DVec3>,
+        f64,
+        f64,
+    );
+    let runs: Vec<Result<Run, FitError>> = starts
         .par_iter()
-        .map(|&scale| {
-            let mut candidate = state.clone();
+        .map(|&(from, scale, _)| {
+            let mut candidate = from.clone();
             let mut reports = Vec::with_capacity(rest.len());
             for (k, stage) in rest.iter().enumerate() {
                 let mut stage = if k == 0 {
@@ -1035,25 +761,67 @@ fn fit_impl(
                 report.shape_prior_scale = shape_scale;
                 reports.push(report);
             }
+            // A second look at the limbs with the fitted shape: a limb the
+            // first search could not place on a body of the start shape (a
+            // heavy trunk, a stride) is searched again; when it moves, the
+            // last stage runs again from there.
+            let mut second_look = Vec::new();
+            if options.limb_second_look
+                && options.limb_search
+                && start.is_none()
+                && let Some(last) = rest.last()
+            {
+                let mut moved = candidate.clone();
+                let choices = problem.search_limbs(&mut moved)?;
+                if choices
+                    .iter()
+                    .any(|c| c.score_after < (1.0 - LIMB_SECOND_LOOK_GAIN) * c.score_before)
+                {
+                    let mut stage = StageOptions {
+                        iterations: last.iterations.min(SECOND_LOOK_ITERATIONS),
+                        anneal: last.anneal.clamp(1, SECOND_LOOK_ITERATIONS / 3),
+                        max_dist: [last.max_dist[0].max(0.06), last.max_dist[1]],
+                        ..last.clone()
+                    };
+                    for p in &mut stage.prior {
+                        p.shape *= shape_scale;
+                    }
+                    candidate = moved;
+                    let mut report = problem.run_stage(&mut candidate, &stage)?;
+                    report.shape_prior_scale = shape_scale;
+                    reports.push(report);
+                    second_look = choices;
+                }
+            }
             let t_stats = Instant::now();
             let positions = ev.vertices(&ev.pose(&candidate)?);
-            let score = model_to_scan_mean(&problem.scan.tree, &positions);
+            let score = match options.run_score {
+                RunScore::ModelToScan => model_to_scan_mean(&problem.scan.tree, &positions),
+                RunScore::Truncated => problem.facing_score(&candidate)?,
+            };
             let ms = t_stats.elapsed().as_secs_f64() * 1e3;
-            Ok((candidate, reports, positions, score, ms))
+            Ok((candidate, reports, second_look, positions, score, ms))
         })
         .collect();
-    let mut kept: Option<(FitState, Vec<StageReport>, Vec<DVec3>, f64)> = None;
-    let mut pose_kernel_scores = Vec::with_capacity(scales.len());
-    for (&scale, run) in scales.iter().zip(runs) {
-        let (candidate, reports, positions, score, ms) = run?;
+    type Kept = (FitState, Vec<StageReport>, Vec<LimbChoice>, Vec<DVec3>, f64);
+    let mut kept: Option<Kept> = None;
+    let mut pose_kernel_scores = Vec::with_capacity(starts.len());
+    let mut run_reports = Vec::with_capacity(starts.len());
+    for (&(_, scale, searched), run) in starts.iter().zip(runs) {
+        let (candidate, reports, second_look, positions, score, ms) = run?;
         stats_ms += ms;
         pose_kernel_scores.push((scale, score));
+        run_reports.push(RunReport {
+            kernel_scale: scale,
+            limb_searched: searched,
+            score,
+        });
         // The lowest score wins; a NaN score never replaces a kept run.
-        if kept.as_ref().is_none_or(|k| score < k.3) {
-            kept = Some((candidate, reports, positions, score));
+        if kept.as_ref().is_none_or(|k| score < k.4) {
+            kept = Some((candidate, reports, second_look, positions, score));
         }
     }
-    let Some((kept_state, reports, scan_positions, _)) = kept else {
+    let Some((kept_state, reports, second_look, scan_positions, _)) = kept else {
         return Err(FitError::Implausible {
             reason: "no schedule could be run".into(),
         });
@@ -1103,11 +871,16 @@ fn fit_impl(
         pose: state.pose.clone(),
         facing_deg,
         facing_scores,
+        facing_evidence,
+        start_beta: problem.start_beta.clone(),
+        limb_search,
+        limb_second_look: second_look,
         scan_mesh: to_mesh(&scan_positions),
         canonical_mesh: to_mesh(&canonical_positions),
         residuals,
         stages,
         pose_kernel_scores,
+        runs: run_reports,
         termination,
         init_ms,
         stats_ms,
