@@ -6,6 +6,12 @@
 //! taken to the world by `camera_to_world` and intersected with every shape;
 //! the nearest hit with `depth_min ≤ z ≤ depth_max` is stored as
 //! `round(z · depth_scale)`, anything else as 0 (no measurement).
+//!
+//! [`render_view`] keeps the exact depth (m, before storage rounding) and
+//! the surface normal of every hit, so that [`crate::synth::sensor`] can
+//! apply a sensor model to an exact sphere
+//! ([`crate::synth::sensor::simulate_analytic_depth_m`]) without the
+//! tessellation of a mesh.
 
 use crate::calib::Camera;
 use crate::geom::{GeomError, RigidTransform};
@@ -151,6 +157,100 @@ impl Scene {
             .filter_map(|s| s.intersect(origin, dir))
             .min_by(f64::total_cmp)
     }
+
+    /// Nearest hit along a world ray: its parameter and the index of the
+    /// shape hit (the first of equal parameters).
+    pub fn intersect_shape(&self, origin: DVec3, dir: DVec3) -> Option<(f64, usize)> {
+        let mut best: Option<(f64, usize)> = None;
+        for (i, shape) in self.shapes.iter().enumerate() {
+            if let Some(s) = shape.intersect(origin, dir)
+                && best.is_none_or(|(b, _)| s < b)
+            {
+                best = Some((s, i));
+            }
+        }
+        best
+    }
+}
+
+impl Shape {
+    /// The outward unit normal of the surface at `p` (a point on it), world
+    /// frame; a plane's own normal.
+    pub fn normal_at(&self, p: DVec3) -> DVec3 {
+        match *self {
+            Shape::Sphere { center, .. } => (p - center).normalize_or(DVec3::Y),
+            Shape::Plane { normal, .. } => normal,
+            Shape::Capsule { a, b, .. } => {
+                let axis = b - a;
+                let len_sq = axis.length_squared();
+                let t = if len_sq > 0.0 {
+                    ((p - a).dot(axis) / len_sq).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                (p - (a + axis * t)).normalize_or(DVec3::Y)
+            }
+        }
+    }
+}
+
+/// An exact view of a [`Scene`]: per pixel the camera-frame depth z (m, 0 =
+/// nothing within the camera's depth range), the unit normal of the surface
+/// hit (camera frame, zero where nothing) and the index of the shape hit
+/// ([`NO_SHAPE`] where nothing).
+#[derive(Debug, Clone, PartialEq)]
+pub struct AnalyticView {
+    /// Camera-frame z (m), row-major; 0 = nothing.
+    pub depth_m: Vec<f32>,
+    /// Unit surface normal in the camera frame; zero where nothing.
+    pub normal_camera: Vec<[f32; 3]>,
+    /// Index into [`Scene::shapes`] of the shape seen; [`NO_SHAPE`] = nothing.
+    pub shape: Vec<u16>,
+    /// Width (px).
+    pub width: u32,
+    /// Height (px).
+    pub height: u32,
+}
+
+/// [`AnalyticView::shape`] where no shape is seen.
+pub const NO_SHAPE: u16 = u16::MAX;
+
+/// Ray-casts `scene` for `camera` (module docs) keeping the exact depth and
+/// normals. Fails only when the camera's extrinsics are not rigid.
+pub fn render_view(camera: &Camera, scene: &Scene) -> Result<AnalyticView, GeomError> {
+    let camera_to_world = RigidTransform::from_rows(&camera.camera_to_world)?;
+    let world_to_camera = camera_to_world.rotation.transpose();
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    let mut depth_m = vec![0f32; w * h];
+    let mut normal_camera = vec![[0f32; 3]; w * h];
+    let mut shape = vec![NO_SHAPE; w * h];
+    let origin = camera_to_world.translation;
+    for v in 0..h {
+        for u in 0..w {
+            let d_cam = DVec3::new(
+                (u as f64 - camera.cx) / camera.fx,
+                (v as f64 - camera.cy) / camera.fy,
+                1.0,
+            );
+            let dir = camera_to_world.rotation * d_cam;
+            if let Some((z, i)) = scene.intersect_shape(origin, dir)
+                && (camera.depth_min..=camera.depth_max).contains(&z)
+            {
+                let k = v * w + u;
+                let n = world_to_camera * scene.shapes[i].normal_at(origin + dir * z);
+                depth_m[k] = z as f32;
+                normal_camera[k] = [n.x as f32, n.y as f32, n.z as f32];
+                shape[k] = u16::try_from(i).unwrap_or(NO_SHAPE - 1);
+            }
+        }
+    }
+    Ok(AnalyticView {
+        depth_m,
+        normal_camera,
+        shape,
+        width: camera.width,
+        height: camera.height,
+    })
 }
 
 /// Renders the exact depth image of `scene` seen by `camera` (module docs).

@@ -41,6 +41,7 @@
 //! perturbed one, so calibration error shows up downstream as misaligned
 //! views, as it does in a real booth.
 
+use super::analytic::AnalyticView;
 use super::raster::{
     NO_TRIANGLE, RenderedView, SynthError, check_intrinsics, depth_to_raw, render_depth,
 };
@@ -201,10 +202,39 @@ pub fn simulate_depth_m(
         })?
         .inverse();
 
+    let normal_at = |k_src: usize| {
+        let t = view.triangle[k_src];
+        mesh.triangles.get(t as usize).map(|tri| {
+            let [a, b, c] = tri.map(|i| mesh.positions[i as usize].as_dvec3());
+            world_to_camera.rotation * (b - a).cross(c - a)
+        })
+    };
+    Ok(simulate_pixels(
+        &view.depth_m,
+        view.width,
+        view.height,
+        camera,
+        seed,
+        normal_at,
+    ))
+}
+
+/// Steps 1-6 of the module docs on an ideal depth image (`depth_m`,
+/// row-major, 0 = nothing) whose surface normal at a pixel is
+/// `normal_at(pixel)` (camera frame, any length; `None`: no grazing
+/// dropout there). The caller has checked sizes, intrinsics and sensor.
+fn simulate_pixels(
+    depth_m: &[f32],
+    width: u32,
+    height: u32,
+    camera: &Camera,
+    seed: u64,
+    normal_at: impl Fn(usize) -> Option<DVec3>,
+) -> Vec<f32> {
     let s = &camera.sensor;
-    let (w, h) = (view.width as usize, view.height as usize);
+    let (w, h) = (width as usize, height as usize);
     let far_side = if s.flying_pixel_prob > 0.0 {
-        flying_far_side(view, camera.depth_max)
+        flying_far_side(depth_m, width, height, camera.depth_max)
     } else {
         Vec::new()
     };
@@ -238,25 +268,22 @@ pub fn simulate_depth_m(
                 continue;
             }
             let k_src = sv as usize * w + su as usize;
-            let mut z = f64::from(view.depth_m[k_src]);
+            let mut z = f64::from(depth_m[k_src]);
             if z <= 0.0 {
                 continue;
             }
             // 2. grazing-angle dropout.
-            if let Some(cos_limit) = cos_limit {
-                let t = view.triangle[k_src];
-                if let Some(tri) = mesh.triangles.get(t as usize) {
-                    let [a, b, c] = tri.map(|i| mesh.positions[i as usize].as_dvec3());
-                    let n_cam = world_to_camera.rotation * (b - a).cross(c - a);
-                    let ray = DVec3::new(
-                        (su - camera.cx) / camera.fx,
-                        (sv - camera.cy) / camera.fy,
-                        1.0,
-                    );
-                    let denom = n_cam.length() * ray.length();
-                    if denom > 0.0 && n_cam.dot(ray).abs() / denom < cos_limit {
-                        continue;
-                    }
+            if let Some(cos_limit) = cos_limit
+                && let Some(n_cam) = normal_at(k_src)
+            {
+                let ray = DVec3::new(
+                    (su - camera.cx) / camera.fx,
+                    (sv - camera.cy) / camera.fy,
+                    1.0,
+                );
+                let denom = n_cam.length() * ray.length();
+                if denom > 0.0 && n_cam.dot(ray).abs() / denom < cos_limit {
+                    continue;
                 }
             }
             // 3. flying pixels.
@@ -291,18 +318,18 @@ pub fn simulate_depth_m(
             out[v * w + u] = z as f32;
         }
     }
-    Ok(out)
+    out
 }
 
-/// Per pixel of `view`, the far-side depth (m) if the pixel is a depth edge
+/// Per pixel of `depth_m`, the far-side depth (m) if the pixel is a depth edge
 /// (module docs, step 3), else `None`; empty neighbours count as
 /// `depth_max`.
-fn flying_far_side(view: &RenderedView, depth_max: f64) -> Vec<Option<f32>> {
-    let (w, h) = (view.width as usize, view.height as usize);
+fn flying_far_side(depth_m: &[f32], width: u32, height: u32, depth_max: f64) -> Vec<Option<f32>> {
+    let (w, h) = (width as usize, height as usize);
     let mut out = vec![None; w * h];
     for v in 0..h {
         for u in 0..w {
-            let z = f64::from(view.depth_m[v * w + u]);
+            let z = f64::from(depth_m[v * w + u]);
             if z <= 0.0 {
                 continue;
             }
@@ -314,7 +341,7 @@ fn flying_far_side(view: &RenderedView, depth_max: f64) -> Vec<Option<f32>> {
                 (v + 1 < h).then(|| (v + 1) * w + u),
             ];
             for k in neighbours.into_iter().flatten() {
-                let zn = f64::from(view.depth_m[k]);
+                let zn = f64::from(depth_m[k]);
                 let zn = if zn > 0.0 { zn } else { depth_max };
                 let jump = (zn - z).abs();
                 if jump > FLYING_EDGE_RELATIVE * z && best.is_none_or(|(j, _)| jump > j) {
@@ -325,6 +352,63 @@ fn flying_far_side(view: &RenderedView, depth_max: f64) -> Vec<Option<f32>> {
         }
     }
     out
+}
+
+/// [`simulate_depth_m`] for an exact analytic view
+/// ([`crate::synth::analytic::render_view`]): the same steps 1-6, the
+/// grazing angle taken from the exact surface normal of the shape seen.
+/// `view` must have been rendered for `camera`.
+pub fn simulate_analytic_depth_m(
+    view: &AnalyticView,
+    camera: &Camera,
+    seed: u64,
+) -> Result<Vec<f32>, SynthError> {
+    check_intrinsics(camera)?;
+    check_sensor(camera)?;
+    let n = view.width as usize * view.height as usize;
+    if (view.width, view.height) != (camera.width, camera.height)
+        || view.depth_m.len() != n
+        || view.normal_camera.len() != n
+    {
+        return Err(SynthError::ViewSize {
+            camera: camera.id,
+            view_width: view.width,
+            view_height: view.height,
+            camera_width: camera.width,
+            camera_height: camera.height,
+        });
+    }
+    let normal_at = |k: usize| {
+        let [x, y, z] = view.normal_camera[k];
+        let n = DVec3::new(f64::from(x), f64::from(y), f64::from(z));
+        (n != DVec3::ZERO).then_some(n)
+    };
+    Ok(simulate_pixels(
+        &view.depth_m,
+        view.width,
+        view.height,
+        camera,
+        seed,
+        normal_at,
+    ))
+}
+
+/// [`simulate_analytic_depth_m`] stored as the camera stores it
+/// (`round(z·depth_scale)`, 0 outside `[depth_min, depth_max]`).
+pub fn apply_sensor_analytic(
+    view: &AnalyticView,
+    camera: &Camera,
+    seed: u64,
+) -> Result<DepthImage, SynthError> {
+    let depth_m = simulate_analytic_depth_m(view, camera, seed)?;
+    Ok(DepthImage {
+        width: view.width,
+        height: view.height,
+        data: depth_m
+            .iter()
+            .map(|&z| depth_to_raw(f64::from(z), camera))
+            .collect(),
+    })
 }
 
 /// The depth image the camera stores: [`simulate_depth_m`] then
