@@ -139,6 +139,8 @@ pub fn booth6(width: u32, height: u32) -> Rig {
             tolerance: 0.015,
         },
         cameras,
+        target: None,
+        target_calibration: None,
     }
 }
 

@@ -9,7 +9,8 @@ use std::path::PathBuf;
 /// "Validation rules").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum ProblemKind {
-    /// `version` is not the current format version (1).
+    /// `version` is not a format version this code reads (1 or 2), or a
+    /// version-2 field is in a version-1 rig.
     Version,
     /// The rig has no camera at all.
     NoCameras,
@@ -40,6 +41,9 @@ pub enum ProblemKind {
     Floor,
     /// An Open3D intrinsic matrix is not a pinhole matrix (skew, last row).
     NotPinhole,
+    /// The calibration target (`target`) or the target-calibration record
+    /// (`target_calibration`) holds an impossible value.
+    Target,
 }
 
 /// One problem found by validation: which camera, which field, and what was

@@ -33,10 +33,12 @@ mod error;
 mod file;
 pub mod open3d;
 pub mod ring;
+pub mod target;
 mod validate;
 
 pub use error::{CalibError, CalibProblem, ProblemKind};
-pub use validate::RIG_FORMAT_VERSION;
+pub use target::record::{CalibrationTarget, TargetCalibration, TargetCameraRecord};
+pub use validate::{RIG_FORMAT_VERSION, RIG_FORMAT_VERSION_TARGET};
 
 use crate::geom::RigidTransform;
 use glam::DMat3;
@@ -56,6 +58,14 @@ pub struct Rig {
     pub floor: Floor,
     /// The cameras, each with a unique id.
     pub cameras: Vec<Camera>,
+    /// The calibration target (format version 2); absent: the default
+    /// 0.20 m ball ([`Rig::calibration_target`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target: Option<CalibrationTarget>,
+    /// The last calibration by the target (format version 2), written by
+    /// `scanbooth calib target`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_calibration: Option<TargetCalibration>,
 }
 
 /// Axis-aligned booth volume in the world frame (m).
@@ -191,6 +201,22 @@ pub struct ExtrinsicError {
 }
 
 impl Rig {
+    /// The calibration target this rig names, else the default ball.
+    pub fn calibration_target(&self) -> CalibrationTarget {
+        self.target.unwrap_or_default()
+    }
+
+    /// The target-calibration record of camera `id` if the rig was
+    /// calibrated by the target and that camera's pose is still the
+    /// calibrated one ([`TargetCameraRecord::pose_unchanged`]).
+    pub fn target_calibrated_camera(&self, id: u16) -> Option<&TargetCameraRecord> {
+        let record = self.target_calibration.as_ref()?.camera(id)?;
+        let camera = self.camera(id)?;
+        record
+            .pose_unchanged(&camera.camera_to_world)
+            .then_some(record)
+    }
+
     /// The camera with this id, if any.
     pub fn camera(&self, id: u16) -> Option<&Camera> {
         self.cameras.iter().find(|c| c.id == id)

@@ -130,6 +130,8 @@ pub fn ring6(width: u32, height: u32) -> Rig {
             tolerance: 0.015,
         },
         cameras,
+        target: None,
+        target_calibration: None,
     }
 }
 

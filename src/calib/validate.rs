@@ -1,13 +1,20 @@
 //! Validation of a parsed rig: every rule of docs/calibration.md, one
 //! [`CalibProblem`] per broken rule and field, all problems at once.
 
+use super::target::record::{MAX_BALL_DIAMETER_M, MIN_BALL_DIAMETER_M};
 use super::{BoothVolume, CalibProblem, Camera, Floor, ProblemKind, Rig, SensorModel};
 use crate::geom::RigidTransform;
 use glam::DVec3;
 use std::collections::HashMap;
 
-/// The rig-file format version this code reads and writes.
+/// The rig-file format version of a rig without target fields: what the
+/// built-in rigs and every rig without `target` / `target_calibration` are
+/// written as (so their files are byte for byte what they were).
 pub const RIG_FORMAT_VERSION: u32 = 1;
+/// The newest rig-file format version this code reads and writes: version 1
+/// plus the optional `target` and `target_calibration` fields. A rig that
+/// has either must say version 2; a version-1 file keeps loading.
+pub const RIG_FORMAT_VERSION_TARGET: u32 = 2;
 
 /// Collects problems; `camera` and a field prefix are set per camera.
 struct Problems {
@@ -28,7 +35,11 @@ impl Problems {
 impl Rig {
     /// Checks every validation rule and returns all problems (empty: valid).
     ///
-    /// Rules: `version` is 1; at least one camera; unique ids; per camera
+    /// Rules: `version` is 1 or 2, and 2 when the rig has a `target` or a
+    /// `target_calibration`; the target's ball diameter within
+    /// [0.05, 1] m; the calibration record's date not empty, its numbers
+    /// finite and non-negative, its cameras cameras of the rig, each once,
+    /// with a rigid `camera_to_world`; at least one camera; unique ids; per camera
     /// `width, height > 0`, `fx, fy > 0` finite, `cx ∈ [0, width)`,
     /// `cy ∈ [0, height)`, finite distortion, `depth_scale > 0`,
     /// `0 < depth_min < depth_max` finite, `camera_to_world` rigid (tolerance
@@ -38,17 +49,35 @@ impl Rig {
     /// `min < max` on every axis; floor height finite and tolerance > 0.
     pub fn validate(&self) -> Vec<CalibProblem> {
         let mut p = Problems { list: Vec::new() };
-        if self.version != RIG_FORMAT_VERSION {
+        if !(RIG_FORMAT_VERSION..=RIG_FORMAT_VERSION_TARGET).contains(&self.version) {
             p.push(
                 ProblemKind::Version,
                 None,
                 "version".into(),
                 format!(
-                    "unsupported rig format version {}, expected {RIG_FORMAT_VERSION}",
+                    "unsupported rig format version {}, expected {RIG_FORMAT_VERSION} or {RIG_FORMAT_VERSION_TARGET}",
                     self.version
                 ),
             );
+        } else if self.version < RIG_FORMAT_VERSION_TARGET {
+            for (present, name) in [
+                (self.target.is_some(), "target"),
+                (self.target_calibration.is_some(), "target_calibration"),
+            ] {
+                if present {
+                    p.push(
+                        ProblemKind::Version,
+                        None,
+                        "version".into(),
+                        format!(
+                            "the rig has `{name}`, a field of format version {RIG_FORMAT_VERSION_TARGET}; expected version {RIG_FORMAT_VERSION_TARGET}, got {}",
+                            self.version
+                        ),
+                    );
+                }
+            }
         }
+        check_target(self, &mut p);
         let volume_ok = check_volume(&self.volume, &mut p);
         check_floor(&self.floor, &mut p);
         if self.cameras.is_empty() {
@@ -78,6 +107,123 @@ impl Rig {
             check_camera(i, cam, volume_centre, &mut p);
         }
         p.list
+    }
+}
+
+/// The `target` and `target_calibration` fields.
+fn check_target(rig: &Rig, p: &mut Problems) {
+    if let Some(t) = &rig.target {
+        let d = t.ball_diameter;
+        if !(d.is_finite() && (MIN_BALL_DIAMETER_M..=MAX_BALL_DIAMETER_M).contains(&d)) {
+            p.push(
+                ProblemKind::Target,
+                None,
+                "target.ball_diameter".into(),
+                format!(
+                    "ball diameter must be in [{MIN_BALL_DIAMETER_M}, {MAX_BALL_DIAMETER_M}] m, got {d}"
+                ),
+            );
+        }
+    }
+    let Some(record) = &rig.target_calibration else {
+        return;
+    };
+    let field = |name: &str| format!("target_calibration.{name}");
+    if record.date.trim().is_empty() {
+        p.push(
+            ProblemKind::Target,
+            None,
+            field("date"),
+            "the calibration date must not be empty; expected RFC 3339 UTC, e.g. 2026-12-20T09:30:00Z".into(),
+        );
+    }
+    for (name, v) in [
+        ("ball_diameter", record.ball_diameter),
+        ("residual", record.residual),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            p.push(
+                ProblemKind::Target,
+                None,
+                field(name),
+                format!("must be ≥ 0 m and finite, got {v}"),
+            );
+        }
+    }
+    if let Some(g) = record.gauge_camera
+        && rig.camera(g).is_none()
+    {
+        p.push(
+            ProblemKind::Target,
+            None,
+            field("gauge_camera"),
+            format!(
+                "camera {g} is not a camera of the rig (ids {:?})",
+                rig.camera_ids()
+            ),
+        );
+    }
+    let mut seen: Vec<u16> = Vec::new();
+    for (i, c) in record.cameras.iter().enumerate() {
+        let cf = |name: &str| field(&format!("cameras[{i}].{name}"));
+        if rig.camera(c.id).is_none() {
+            p.push(
+                ProblemKind::Target,
+                Some(c.id),
+                cf("id"),
+                format!(
+                    "camera {} is not a camera of the rig (ids {:?})",
+                    c.id,
+                    rig.camera_ids()
+                ),
+            );
+        }
+        if seen.contains(&c.id) {
+            p.push(
+                ProblemKind::Target,
+                Some(c.id),
+                cf("id"),
+                format!("camera {} is listed twice; expected each camera once", c.id),
+            );
+        }
+        seen.push(c.id);
+        if !(c.residual.is_finite() && c.residual >= 0.0) {
+            p.push(
+                ProblemKind::Target,
+                Some(c.id),
+                cf("residual"),
+                format!("must be ≥ 0 m and finite, got {}", c.residual),
+            );
+        }
+        if let Some(v) = c.floor_height
+            && !v.is_finite()
+        {
+            p.push(
+                ProblemKind::Target,
+                Some(c.id),
+                cf("floor_height"),
+                format!("must be finite (m), got {v}"),
+            );
+        }
+        if let Some(n) = c.floor_normal {
+            let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+            if !(len.is_finite() && (len - 1.0).abs() <= 1e-6) {
+                p.push(
+                    ProblemKind::Target,
+                    Some(c.id),
+                    cf("floor_normal"),
+                    format!("must be a unit vector, got {n:?} (length {len})"),
+                );
+            }
+        }
+        if let Err(e) = RigidTransform::from_rows(&c.camera_to_world) {
+            p.push(
+                ProblemKind::Target,
+                Some(c.id),
+                cf("camera_to_world"),
+                format!("{e}; expected the calibrated pose as a row-major 4×4 rigid transform"),
+            );
+        }
     }
 }
 

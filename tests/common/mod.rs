@@ -86,6 +86,8 @@ pub fn small_rig(n: u16, width: u32, height: u32, focal_px: f64) -> Rig {
             tolerance: 0.01,
         },
         cameras: (0..n).map(camera).collect(),
+        target: None,
+        target_calibration: None,
     }
 }
 pub mod mock;
