@@ -8,6 +8,8 @@
 //! - [`people`] makes posed synthetic adults (ground truth posed by the
 //!   163-bone rig with DQS);
 //! - [`scan`] records them as sessions with the ground truth beside them;
+//! - [`target`] renders the calibration ball on its stick at scripted
+//!   positions and records it as a session;
 //! - [`evaluation`] draws the accuracy benchmark's population, which lies
 //!   outside the body model's span by construction.
 
@@ -18,3 +20,4 @@ pub mod people;
 pub mod raster;
 pub mod scan;
 pub mod sensor;
+pub mod target;
