@@ -22,15 +22,23 @@
 //! maps the second into the first. Units: metres and degrees in the library,
 //! millimetres in reports.
 
+pub mod calibrate;
 pub mod detect;
 pub mod floor;
+pub mod plan;
 pub mod points;
 pub mod record;
+pub mod solve;
 pub mod sphere;
 
+pub use calibrate::{
+    CalibrateOptions, TargetOutput, TargetReport, calibrate_session, write_target_rig,
+};
 pub use detect::{BallDetection, DetectOptions, ViewObservation, observe_view};
 pub use floor::{FloorObservation, FloorSearch};
+pub use plan::{Plan, PlanOptions, PlannedPosition, plan_positions};
 pub use record::{CalibrationTarget, TargetCalibration, TargetCameraRecord};
+pub use solve::{Gauge, Observation, Solution, SolveOptions, solve_rig};
 
 use crate::calib::CalibError;
 use crate::depth::DepthError;
