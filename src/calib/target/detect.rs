@@ -41,8 +41,9 @@
 //!
 //! A detection is accepted when it has at least `min_inliers` points, covers
 //! at least `min_coverage` of the measured pixels of its disc and has at
-//! least `min_fill` inliers per pixel of the disc (a half-seen ball, or a
-//! sphere grazing a hand and forearm, which fill a few hundredths of it,
+//! least `min_fill` inliers per pixel of the disc and inliers all round
+//! the outer ring of the disc (`min_sectors` of 12 sectors: a half-seen
+//! ball, or a sphere fitted to a hand and forearm, which cover part of it,
 //! fail here), its normalised RMS residual is at most `max_normalised_rms`,
 //! and at most `max_outside` of its projected disc lies outside the image.
 
@@ -86,6 +87,11 @@ pub struct DetectOptions {
     pub min_fill: f64,
     /// Largest RMS of the residuals in σ (default 2.5).
     pub max_normalised_rms: f64,
+    /// Fewest of the [`SECTORS`] sectors of the outer ring of the ball's
+    /// image that must hold a point of the sphere (default 10): a whole
+    /// ball fills the ring all round (the stick may hide one sector), a
+    /// sphere fitted to a hand and forearm only the part they cover.
+    pub min_sectors: usize,
     /// Largest share of the ball's projected disc outside the image
     /// (default 0.15): a ball cut by the border leaves its centre poorly
     /// constrained along the cut (errors of 5 mm measured).
@@ -109,6 +115,7 @@ impl Default for DetectOptions {
             min_coverage: 0.4,
             min_fill: 0.2,
             max_normalised_rms: 2.5,
+            min_sectors: 10,
             max_outside: 0.15,
             floor: FloorSearch::default(),
             seed: 0,
@@ -129,6 +136,8 @@ pub struct BallDetection {
     pub coverage: f64,
     /// Inliers per pixel of the projected disc inside the image.
     pub fill: f64,
+    /// Sectors of the disc's outer ring holding an inlier (of [`SECTORS`]).
+    pub sectors: u32,
     /// RMS of the range residuals of the inliers (m).
     pub rms_m: f64,
     /// The same in units of the noise model's σ.
@@ -280,6 +289,48 @@ fn score(
     }
     (s, inliers, inside)
 }
+
+/// Sectors of the outer ring of the disc around the ball's projected
+/// centre, at [`SECTORS`] equal angles, that hold an inlier of the range
+/// residuals (`0.45r ≤ |pixel − centre| ≤ 0.88r`, r the projected radius).
+fn sectors_seen(
+    view: &ViewPoints,
+    camera: &Camera,
+    noise: &RangeNoise,
+    c: DVec3,
+    radius: f64,
+    min_cos: f64,
+) -> u32 {
+    let Some((uc, vc, r_disc)) = disc(camera, c, radius) else {
+        return 0;
+    };
+    let mut seen = [false; SECTORS];
+    for i in disc_points(view, camera, c, radius) {
+        let p = view.points[i];
+        let (u, v) = view.pixels[i];
+        let (du, dv) = (f64::from(u) - uc, f64::from(v) - vc);
+        let rho = (du * du + dv * dv).sqrt() / r_disc;
+        if !(0.45..=0.88).contains(&rho) {
+            continue;
+        }
+        let range = p.length();
+        let dir = p / range;
+        let Some((s, jac)) = ray_range(dir, c, radius, min_cos) else {
+            continue;
+        };
+        let tan = (jac - dir * jac.dot(dir)).length();
+        let sigma = (noise.depth_variance(p.z, tan) * (range / p.z) * (range / p.z)).sqrt();
+        if (range - s).abs() < 4.685 * sigma {
+            let a = dv.atan2(du).rem_euclid(std::f64::consts::TAU);
+            let k = ((a / std::f64::consts::TAU * SECTORS as f64) as usize).min(SECTORS - 1);
+            seen[k] = true;
+        }
+    }
+    seen.iter().filter(|&&b| b).count() as u32
+}
+
+/// Sectors of the ring test ([`sectors_seen`]).
+pub const SECTORS: usize = 12;
 
 /// RANSAC then robust least squares (module docs); `Err` says why no ball.
 fn find_ball(
@@ -449,6 +500,13 @@ fn find_ball(
             100.0 * options.min_coverage
         ));
     }
+    let sectors = sectors_seen(view, camera, noise, c, radius, min_cos);
+    if (sectors as usize) < options.min_sectors.min(SECTORS) {
+        return Err(format!(
+            "the sphere's points fill {sectors} of the {SECTORS} sectors of its image's outer ring (need {}): part of something else, not the whole ball",
+            options.min_sectors
+        ));
+    }
     if fill < options.min_fill {
         return Err(format!(
             "{inliers} points on a sphere whose image is {area} px ({:.2} per px, need {:.2}): a small curved thing, not the whole ball",
@@ -474,6 +532,7 @@ fn find_ball(
         inliers,
         coverage,
         fill,
+        sectors,
         rms_m: rms,
         normalised_rms: normalised,
         iterations,

@@ -48,6 +48,11 @@
 //! direction's 1σ in degrees and in mm at the camera centre. The gauge
 //! camera's is zero by construction.
 //!
+//! **Consensus.** Before the solve, each position's detections are placed by
+//! the input rig and those farther than `consensus_m` from their largest
+//! group are dropped ([`consensus`]): the robust solve would reject them
+//! too, but they would first pull the centres' starting points.
+//!
 //! **What refuses a camera** (each reason names it and what is missing): no
 //! position shared with another camera; fewer than `min_positions`; its
 //! positions on a line (the standard deviation of its centres across their
@@ -113,6 +118,12 @@ pub struct SolveOptions {
     pub max_correction_deg: f64,
     /// Largest camera-centre correction (m, default 0.15).
     pub max_correction_m: f64,
+    /// Detections of one position placed by the input rig farther than this
+    /// from the largest group of them are dropped before the solve (m,
+    /// default 0.35: a rig off by 3° and 3 cm places one ball up to 0.27 m
+    /// apart in two cameras; a sphere fitted to the hand and forearm at the
+    /// stick's end lies 0.7-0.9 m from the ball).
+    pub consensus_m: f64,
 }
 
 impl Default for SolveOptions {
@@ -127,6 +138,7 @@ impl Default for SolveOptions {
             min_spread_m: 0.05,
             max_correction_deg: 10.0,
             max_correction_m: 0.15,
+            consensus_m: 0.35,
         }
     }
 }
@@ -297,11 +309,32 @@ pub fn solve_rig(
     }
     let index_of: BTreeMap<u16, usize> = ids.iter().enumerate().map(|(i, &id)| (id, i)).collect();
     let mut refusal: Vec<Option<String>> = vec![None; ids.len()];
+    let mut rejected = vec![0usize; ids.len()];
     let mut active: Vec<Whitened> = observations
         .iter()
         .filter(|o| index_of.contains_key(&o.camera))
         .filter_map(|o| whiten(o, options.model_sigma_m))
         .collect();
+    // Per position, the detections that agree (input rig).
+    let mut by_position: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
+    for (i, w) in active.iter().enumerate() {
+        by_position.entry(w.obs.position).or_default().push(i);
+    }
+    let mut keep = vec![true; active.len()];
+    for members in by_position.values() {
+        let placed: Vec<DVec3> = members
+            .iter()
+            .map(|&i| inputs[index_of[&active[i].obs.camera]].apply_point_f64(active[i].obs.centre))
+            .collect();
+        for (&i, agrees) in members.iter().zip(consensus(&placed, options.consensus_m)) {
+            if !agrees {
+                keep[i] = false;
+                rejected[index_of[&active[i].obs.camera]] += 1;
+            }
+        }
+    }
+    let mut flags = keep.into_iter();
+    active.retain(|_| flags.next().unwrap_or(false));
 
     // Cameras are refused until the set is stable: refusing one can leave a
     // position seen by a single camera, which then counts for nobody.
@@ -415,7 +448,6 @@ pub fn solve_rig(
         centres: BTreeMap::new(),
     };
     let mut iterations = 0;
-    let mut rejected = vec![0usize; ids.len()];
     let mut sigma = vec![(0.0, 0.0); ids.len()];
     let solvable = refusal[gauge_index].is_none() && !active.is_empty();
     if solvable {
@@ -575,6 +607,32 @@ pub fn solve_rig(
         gauge: options.gauge,
         floors_used,
     })
+}
+
+/// Which of `points` belong to their largest group: the point with most
+/// others within `radius` is the group's seed; its members are the points
+/// within `radius` of the members' mean (the first of equal seeds wins).
+pub fn consensus(points: &[DVec3], radius: f64) -> Vec<bool> {
+    let near = |a: DVec3| {
+        points
+            .iter()
+            .filter(|b| (a - **b).length() <= radius)
+            .count()
+    };
+    let Some(seed) = (0..points.len()).max_by_key(|&i| (near(points[i]), std::cmp::Reverse(i)))
+    else {
+        return Vec::new();
+    };
+    let members: Vec<DVec3> = points
+        .iter()
+        .copied()
+        .filter(|p| (*p - points[seed]).length() <= radius)
+        .collect();
+    let mean = members.iter().fold(DVec3::ZERO, |s, p| s + *p) / members.len().max(1) as f64;
+    points
+        .iter()
+        .map(|p| (*p - mean).length() <= radius)
+        .collect()
 }
 
 /// Standard deviation of `points` along their second principal direction (m).
@@ -915,6 +973,21 @@ mod tests {
         let got = yaw_and_shift(&pairs);
         let (angle, dist) = got.difference(&g);
         assert!(angle < 1e-12 && dist < 1e-12, "{angle} {dist}");
+    }
+
+    /// Five cameras place the ball within 0.2 m of each other, a sixth
+    /// found the hand 0.8 m away: the five are the group.
+    #[test]
+    fn the_consensus_drops_the_far_detection() {
+        let mut pts: Vec<DVec3> = (0..5)
+            .map(|k| DVec3::new(0.04 * k as f64, 1.0, 0.03 * k as f64))
+            .collect();
+        pts.insert(2, DVec3::new(0.5, 0.3, 0.4));
+        assert_eq!(
+            consensus(&pts, 0.35),
+            vec![true, true, false, true, true, true]
+        );
+        assert!(consensus(&[], 0.35).is_empty());
     }
 
     #[test]
