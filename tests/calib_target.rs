@@ -276,12 +276,19 @@ fn explore_residuals() {
     for (shot, row) in output.views.iter().enumerate() {
         for (k, v) in row.iter().enumerate() {
             let Some(v) = v else { continue };
+            // The truth in the camera frame.
+            let truth_c = true_poses[k].inverse().apply_point_f64(held[shot].centre);
             let Some(b) = v.ball else {
-                eprintln!("shot {shot} cam {k}: none: {}", v.note);
+                let cam = &truth.cameras[k];
+                eprintln!(
+                    "shot {shot} cam {k}: none at z {:.2} px ({:.0},{:.0}): {}",
+                    truth_c.z,
+                    cam.fx * truth_c.x / truth_c.z + cam.cx,
+                    cam.fy * truth_c.y / truth_c.z + cam.cy,
+                    v.note
+                );
                 continue;
             };
-            // Error against the truth in the camera frame.
-            let truth_c = true_poses[k].inverse().apply_point_f64(held[shot].centre);
             let e = (b.centre - truth_c) * 1e3;
             let cam = &truth.cameras[k];
             let u = cam.fx * truth_c.x / truth_c.z + cam.cx;
@@ -367,4 +374,81 @@ fn explore_floor_steps() {
             ts / n as f64
         );
     }
+}
+
+/// `capture --target ball` in the simulated booth (booth6-320x240): every
+/// planned position asked, a position whose first ask no camera saw is
+/// asked again, every shot persisted, and every accepted shot's ball
+/// placed (by the rig's poses) within 5 mm of where the simulated operator
+/// held it.
+#[test]
+fn the_ball_capture_guides_the_operator_and_reasks_unseen_shots() {
+    use scanbooth::acquire::ball::{BallHandle, BallRigOptions, SimulatedBallRig};
+    use scanbooth::acquire::{FrameSource, SystemClock};
+    use scanbooth::calib::target::capture::{BallCaptureOptions, BallSession, capture_ball};
+    use scanbooth::io::session::Session;
+    use scanbooth::synth::target::SimulatedOperator;
+    use std::time::Duration;
+    let rig = builtin("booth6-320x240").unwrap().rig();
+    let handle = BallHandle::default();
+    let source = SimulatedBallRig::new(&rig, handle.clone(), BallRigOptions::default()).unwrap();
+    let streams = Box::new(source).into_streams().unwrap();
+    let plan = plan_positions(&rig, 0.1, &PlanOptions::default());
+    // A miss on a third of the first asks.
+    let mut operator = SimulatedOperator::new(handle, 0.1, 0.03, 0.33, 5);
+    let dir = tempfile::tempdir().unwrap();
+    let session_dir = dir.path().join("ball");
+    let options = BallCaptureOptions {
+        settle: Duration::ZERO,
+        ..BallCaptureOptions::default()
+    };
+    let report = capture_ball(
+        streams,
+        BallSession {
+            rig: &rig,
+            plan: &plan,
+            dir: &session_dir,
+            id: "ball",
+        },
+        &mut operator,
+        &SystemClock,
+        &options,
+    )
+    .unwrap();
+    let held = operator.held();
+    assert_eq!(held.len(), report.shots.len());
+    let missed = held.iter().filter(|b| b.is_none()).count();
+    assert!(missed >= 2, "{missed} misses");
+    let mut asked = std::collections::BTreeSet::new();
+    for (shot, ball) in report.shots.iter().zip(held) {
+        asked.insert(shot.position);
+        match ball {
+            None => {
+                assert!(!shot.accepted, "shot {} without a ball accepted", shot.shot);
+                assert!(shot.seen_by.is_empty(), "{:?}", shot.seen_by);
+                // The next shot asks the same position again.
+                let next = &report.shots[shot.shot + 1];
+                assert_eq!(
+                    (next.position, next.attempt),
+                    (shot.position, shot.attempt + 1)
+                );
+            }
+            Some(b) if shot.accepted => {
+                let c = shot.centre.unwrap();
+                assert!(
+                    (c - b.centre).length() < 0.005,
+                    "shot {}: {:?} vs held {:?}",
+                    shot.shot,
+                    c,
+                    b.centre
+                );
+            }
+            Some(_) => {}
+        }
+    }
+    assert_eq!(asked.len(), plan.positions.len());
+    assert!(report.given_up.is_empty(), "{:?}", report.given_up);
+    let session = Session::open(&session_dir).unwrap();
+    assert_eq!(session.shot_count(), report.shots.len());
+    assert!(session_dir.join("outputs/target-capture.json").is_file());
 }

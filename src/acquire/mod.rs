@@ -6,7 +6,9 @@
 //! - **simulated rig** (`simulated`): a body rendered through [`crate::synth`]
 //!   for each camera, paced in real time, with timestamp jitter and injected
 //!   faults (stalls, disconnects, dropped frames);
-//! - **live** (`live`, feature `live`): V4L2 depth nodes (`Z16 ` / `Y16 `).
+//! - **live** (`live`, feature `live`): V4L2 depth nodes (`Z16 ` / `Y16 `);
+//! - **simulated ball rig** (`ball`): the calibration ball where the
+//!   simulated operator holds it, for `capture --target ball`.
 //!
 //! A [`FrameSource`] hands out one [`CameraStream`] per camera. The pipeline
 //! runs each stream in its own thread, calling [`CameraStream::poll`] in a
@@ -18,6 +20,7 @@
 //! one for replay). Shot assembly groups frames by these timestamps.
 
 pub mod assembly;
+pub mod ball;
 pub mod clock;
 pub mod live;
 pub mod replay;

@@ -18,6 +18,7 @@ mod replay;
 mod rig;
 mod session;
 mod synth;
+mod target;
 
 /// scanbooth: capture, merge and body-model fitting for an RGB-D scanning booth.
 #[derive(Debug, Parser)]
@@ -40,11 +41,18 @@ enum Command {
     /// Record a session: every frame persisted (fsynced) before it is
     /// processed; then the quality gate and the fit of the last shot into
     /// SESSION/outputs/ (as `replay`). Simulated rig with --simulate BODY.ply
-    /// or --seed S.
+    /// or --seed S. With --target ball: the calibration ball, shot by shot,
+    /// telling the operator where to hold it (then `calib target`).
     Capture {
         /// Rig file.
         #[arg(long, default_value = "calib/booth6.json")]
         rig: PathBuf,
+        /// Record the calibration target instead of a customer: the ball
+        /// (the rig's `target`, default 0.20 m), at planned positions,
+        /// each shot re-asked when fewer than 3 cameras see it. With
+        /// --seed: the simulated booth and operator.
+        #[arg(long, value_enum, conflicts_with_all = ["simulate", "seconds", "shots", "faults", "process", "no_fit"])]
+        target: Option<TargetArg>,
         /// Output session folder (created owner-only; must not exist or be empty).
         #[arg(long)]
         out: PathBuf,
@@ -52,7 +60,8 @@ enum Command {
         #[arg(long, conflicts_with = "seed")]
         simulate: Option<PathBuf>,
         /// Simulated rig looking at a person of the seeded population (needs
-        /// the MakeHuman assets: fixtures/makehuman/fetch).
+        /// the MakeHuman assets: fixtures/makehuman/fetch); with --target
+        /// ball, the seed of the simulated booth and operator.
         #[arg(long)]
         seed: Option<u64>,
         /// Which person of the population (with --seed).
@@ -261,6 +270,13 @@ enum ModelCommand {
     },
 }
 
+/// `--target` of `scanbooth capture`.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum TargetArg {
+    /// A ball of known diameter on a stick.
+    Ball,
+}
+
 /// `--init` of `scanbooth register`.
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum InitArg {
@@ -286,6 +302,36 @@ enum SynthCommand {
         /// Machine-readable JSON summary on stdout.
         #[arg(long)]
         json: bool,
+    },
+    /// Record a synthetic calibration-ball session: the ball on its stick
+    /// at the capture plan's positions through every camera's sensor model,
+    /// recorded with a perturbed rig; the true rig and ball centres in
+    /// ground_truth/ (no MakeHuman assets needed).
+    Target {
+        /// Rig: a built-in name (booth6, ring6-320x288, …) or a rig file.
+        #[arg(long, default_value = "booth6")]
+        rig: PathBuf,
+        /// Seed of the sensor noise, the perturbation and the hand.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Calibration error to record: σ of each camera's rotation (degrees).
+        #[arg(long, default_value_t = 0.0)]
+        perturb_deg: f64,
+        /// Calibration error to record: σ of each camera's centre per axis (mm).
+        #[arg(long, default_value_t = 0.0)]
+        perturb_mm: f64,
+        /// Fraction of pixels replaced by random depths.
+        #[arg(long, default_value_t = 0.0)]
+        outliers: f64,
+        /// Fraction of pixels missing.
+        #[arg(long, default_value_t = 0.0)]
+        missing: f64,
+        /// Exact depth (no sensor model).
+        #[arg(long)]
+        exact: bool,
+        /// Output session folder (created; must not exist or be empty).
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Record a synthetic session: a body seen by every camera of a rig, with sensor noise.
     Session {
@@ -385,6 +431,29 @@ enum CalibCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Calibrate every camera's pose from a ball session (`capture --target
+    /// ball`): the ball found in every view, one joint least squares over
+    /// all cameras and positions, the gauge fixed by the floor (or by
+    /// --fixed); per camera the correction, residual, positions and
+    /// verdict. Writes OUT (marked: calibrated by the target) only when the
+    /// positions constrain every camera, else names what is missing, exit 1.
+    Target {
+        /// The ball session.
+        session: PathBuf,
+        /// The rig: a built-in name or a rig file (its intrinsics and
+        /// poses; the session's cameras must be its cameras).
+        #[arg(long)]
+        rig: PathBuf,
+        /// The calibrated rig file to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// Hold this camera still instead of fixing the gauge by the floor.
+        #[arg(long)]
+        fixed: Option<u16>,
+        /// Print the report as JSON on stdout instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 /// A failed command: the error to print and its class (the exit code).
@@ -435,6 +504,16 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
                     json,
                 },
         } => calib::refine(&sessions, &rig, &out, fixed, json),
+        Command::Calib {
+            command:
+                CalibCommand::Target {
+                    session,
+                    rig,
+                    out,
+                    fixed,
+                    json,
+                },
+        } => target::calibrate(&session, &rig, &out, fixed, json),
         Command::Merge {
             session,
             out,
@@ -468,6 +547,17 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
         }
         Command::Capture {
             rig,
+            target: Some(TargetArg::Ball),
+            out,
+            seed,
+            fps,
+            exact,
+            json,
+            ..
+        } => target::capture(&rig, &out, seed, fps, exact, json),
+        Command::Capture {
+            rig,
+            target: None,
             out,
             simulate,
             seed,
@@ -540,6 +630,25 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
         } => replay::fit(&cloud, &out, &model, refine, json),
         Command::Eval { command } => eval::run(command),
         Command::Synth { command } => match command {
+            SynthCommand::Target {
+                rig,
+                seed,
+                perturb_deg,
+                perturb_mm,
+                outliers,
+                missing,
+                exact,
+                out,
+            } => target::synth_session(
+                &rig,
+                seed,
+                perturb_deg,
+                perturb_mm,
+                outliers,
+                missing,
+                exact,
+                &out,
+            ),
             SynthCommand::Population {
                 count,
                 seed,

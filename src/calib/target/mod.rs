@@ -23,6 +23,7 @@
 //! millimetres in reports.
 
 pub mod calibrate;
+pub mod capture;
 pub mod detect;
 pub mod floor;
 pub mod plan;
