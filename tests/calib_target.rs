@@ -452,3 +452,127 @@ fn the_ball_capture_guides_the_operator_and_reasks_unseen_shots() {
     assert_eq!(session.shot_count(), report.shots.len());
     assert!(session_dir.join("outputs/target-capture.json").is_file());
 }
+
+/// The merge of a body session (the demo: booth6 at 640×480, Kinect-v1
+/// sensor model) on a rig calibrated by the ball from a 1.5-3°/1.5-3 cm
+/// perturbation: every camera keeps its calibrated pose (the body's
+/// corrections stay below the pin limits) and is within 1 mm and 0.05° of
+/// the truth. Then camera 3 is knocked by 2° after the calibration (its
+/// pose in the rig file and in the calibration record turned, while the
+/// images still come from the true pose): the merge finds it, corrects it
+/// from the body, and keeps the others.
+#[test]
+fn a_body_session_merged_from_the_target_calibration_keeps_every_camera_within_1_mm() {
+    use scanbooth::depth::ProcessOptions;
+    use scanbooth::io::session::Session;
+    use scanbooth::register::pinned::PinVerdict;
+    use scanbooth::register::{MultiviewOptions, merge_shot};
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/sessions/demo");
+    let session = Session::open(&dir).unwrap();
+    let truth = Rig::load(&dir.join("ground_truth/rig.json")).unwrap();
+    let images: Vec<_> = truth
+        .cameras
+        .iter()
+        .map(|c| session.frame(0, c.id).unwrap())
+        .collect();
+    let recorded = perturb(&truth, 11, 3.0, 0.03);
+    let held = balls(&recorded, 11);
+    let calibrated = calibrate(
+        &truth,
+        &recorded,
+        &held,
+        &CORRUPT,
+        &CalibrateOptions::default(),
+        11,
+    )
+    .rig;
+    let calibration_errors = pose_errors(&calibrated, &truth, Gauge::Floor);
+    let merged = merge_shot(
+        &calibrated,
+        &images,
+        &ProcessOptions::default(),
+        &MultiviewOptions::default(),
+        0,
+    )
+    .unwrap();
+    let pin = merged.report.pinned.as_ref().unwrap();
+    for c in &pin.cameras {
+        eprintln!(
+            "camera {}: body sees {:.3}° {:.2} mm from the calibration: {:?}",
+            c.camera, c.body_deg, c.body_mm, c.verdict
+        );
+    }
+    assert!(pin.cameras.iter().all(|c| c.verdict == PinVerdict::Kept));
+    let errors = pose_errors(&merged.rig, &truth, Gauge::Floor);
+    let (deg, mm) = worst(&errors);
+    eprintln!(
+        "calibrated {calibration_errors:.4?}\nmerged {errors:.4?}: worst {deg:.4}° {mm:.3} mm"
+    );
+    assert!(deg < 0.05 && mm < 1.0, "{deg}° {mm} mm");
+
+    // Camera 3 knocked by 2° about its centre after the calibration.
+    let mut knocked = calibrated.clone();
+    let pose = knocked.cameras[3].camera_to_world().unwrap();
+    let knock = RigidTransform::from_axis_angle(
+        DVec3::new(0.3, 1.0, -0.4).normalize(),
+        2f64.to_radians(),
+        DVec3::ZERO,
+    );
+    let moved = RigidTransform::new(knock.rotation * pose.rotation, pose.translation);
+    knocked.cameras[3].camera_to_world = moved.to_rows();
+    if let Some(record) = knocked.target_calibration.as_mut() {
+        record.cameras[3].camera_to_world = moved.to_rows();
+    }
+    let merged = merge_shot(
+        &knocked,
+        &images,
+        &ProcessOptions::default(),
+        &MultiviewOptions::default(),
+        0,
+    )
+    .unwrap();
+    eprintln!(
+        "knocked merge: kept {} iterations {} {:?} before {:?} after {:?} refined {:.2} mm; {:?}",
+        merged.report.kept_recorded,
+        merged.report.iterations,
+        merged.report.termination,
+        merged.report.before,
+        merged.report.after,
+        merged.report.refined_rmse_mm,
+        merged
+            .report
+            .cameras
+            .iter()
+            .map(|c| (c.correction_deg, c.correction_mm, c.overlap_fraction))
+            .collect::<Vec<_>>()
+    );
+    let pin = merged.report.pinned.as_ref().unwrap();
+    for c in &pin.cameras {
+        eprintln!(
+            "knocked: camera {}: body sees {:.3}° {:.2} mm: {:?}",
+            c.camera, c.body_deg, c.body_mm, c.verdict
+        );
+    }
+    let verdicts: Vec<PinVerdict> = pin.cameras.iter().map(|c| c.verdict).collect();
+    assert_eq!(
+        verdicts,
+        [
+            PinVerdict::Kept,
+            PinVerdict::Kept,
+            PinVerdict::Kept,
+            PinVerdict::Corrected,
+            PinVerdict::Kept,
+            PinVerdict::Kept
+        ]
+    );
+    let errors = pose_errors(&merged.rig, &truth, Gauge::Floor);
+    eprintln!("knocked and merged: {errors:.4?}");
+    for (k, &(deg, mm)) in errors.iter().enumerate() {
+        if k == 3 {
+            // Guard: the body-only estimate of the moved camera.
+            assert!(deg < 0.3 && mm < 6.0, "camera 3: {deg}° {mm} mm");
+        } else {
+            assert!(deg < 0.05 && mm < 1.0, "camera {k}: {deg}° {mm} mm");
+        }
+    }
+}

@@ -13,6 +13,9 @@
 //! - [`multiview`]: all cameras but one refined together against each other
 //!   (one stacked 6(N−1) Gauss-Newton system per iteration), and the
 //!   session/rig entry points that process every view and merge them.
+//! - [`pinned`]: the merge of a rig calibrated by the target: the
+//!   calibration is kept unless the body's evidence that a camera moved is
+//!   strong (the rule in its module docs).
 //! - [`rig_refine`]: `scanbooth calib refine`: a rig's extrinsics refined
 //!   from recorded sessions (one joint solve over every shot), with the
 //!   evidence thresholds that refuse a weak result (docs/calibration.md).
@@ -33,6 +36,7 @@ pub mod larap;
 pub mod multiview;
 mod neighbourhood;
 mod occupancy;
+pub mod pinned;
 pub mod rig_refine;
 pub mod robust;
 mod surface;

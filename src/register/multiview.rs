@@ -26,6 +26,7 @@ use super::icp::{
     relative_change_small, solve_spd, update_is_small, validate_common,
 };
 use super::neighbourhood::{Moments, map_neighbourhoods, neighbourhood_moments};
+use super::pinned::{PinOptions, PinReport, pin_corrections};
 use super::{Kernel, RegisterError};
 use crate::calib::Rig;
 use crate::depth::{ProcessOptions, process_view};
@@ -165,6 +166,10 @@ pub struct MultiviewOptions {
     /// timing).
     #[serde(default)]
     pub stage_points: Vec<usize>,
+    /// The rule for a rig calibrated by the target ([`super::pinned`]):
+    /// the body corrects a calibrated camera only beyond these limits.
+    #[serde(default)]
+    pub pin: PinOptions,
 }
 
 fn default_incidence() -> f64 {
@@ -218,6 +223,7 @@ impl Default for MultiviewOptions {
             // several times dearer; 1000 / 1500 / 3000 points there reach
             // the same final poses as 6000 (docs/registration.md, timing).
             stage_points: vec![1000, 1500, 3000],
+            pin: PinOptions::default(),
         }
     }
 }
@@ -1491,6 +1497,12 @@ pub struct MergeReport {
     pub merged_points: usize,
     /// The options used.
     pub options: MultiviewOptions,
+    /// For a rig calibrated by the target: what the rule of
+    /// [`super::pinned`] kept and corrected (the `cameras` above then give
+    /// the corrections applied, their overlap and RMSE the body
+    /// refinement's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pinned: Option<PinReport>,
 }
 
 /// A merged shot: the cloud, the report and the rig with corrected poses.
@@ -1535,7 +1547,25 @@ pub fn merge_shot(
             })
         })
         .collect::<Result<Vec<View>, RegisterError>>()?;
-    let result = refine_views(&views, fixed, options)?;
+    // On a rig calibrated by the target the pin rule decides what to keep
+    // (super::pinned): the refinement's own keep-the-input test
+    // (`min_rmse_gain`, on the 1 cm inliers' RMSE) would hide a camera
+    // knocked by degrees, whose overlap falls outside the gate.
+    let pinned_views = rig
+        .cameras
+        .iter()
+        .filter(|c| rig.target_calibrated_camera(c.id).is_some())
+        .count();
+    let refine_options = if pinned_views >= 2 {
+        Cow::Owned(MultiviewOptions {
+            min_rmse_gain: 0.0,
+            ..options.clone()
+        })
+    } else {
+        Cow::Borrowed(options)
+    };
+    let mut result = refine_views(&views, fixed, &refine_options)?;
+    let pinned = pin_to_target(rig, &views, &mut result, fixed, &options.pin);
     let mut corrected = rig.clone();
     for (camera, pose) in corrected.cameras.iter_mut().zip(&result.camera_to_world) {
         camera.camera_to_world = pose.to_rows();
@@ -1552,10 +1582,62 @@ pub fn merge_shot(
             cameras: result.cameras,
             merged_points: result.merged.len(),
             options: options.clone(),
+            pinned,
         },
         cloud: result.merged,
         rig: corrected,
     })
+}
+
+/// For a rig calibrated by the target, replaces the body refinement's
+/// corrections in `result` by the rule's ([`super::pinned`]): poses, per
+/// camera corrections and the merged cloud. `None` (and `result`
+/// untouched) when fewer than two views are still target-calibrated.
+fn pin_to_target(
+    rig: &Rig,
+    views: &[View],
+    result: &mut MultiviewResult,
+    fixed: u16,
+    options: &PinOptions,
+) -> Option<PinReport> {
+    let ids: Vec<u16> = views.iter().map(|v| v.camera).collect();
+    let poses: Vec<RigidTransform> = views.iter().map(|v| v.camera_to_world).collect();
+    let pinned: Vec<bool> = ids
+        .iter()
+        .map(|&id| rig.target_calibrated_camera(id).is_some())
+        .collect();
+    let overlap: Vec<f64> = result.cameras.iter().map(|c| c.overlap_fraction).collect();
+    let fixed_index = ids.iter().position(|&c| c == fixed).unwrap_or(0);
+    let (deltas, report) = pin_corrections(
+        &ids,
+        &poses,
+        &result.corrections,
+        &pinned,
+        &overlap,
+        fixed_index,
+        options,
+    )?;
+    result.camera_to_world = poses
+        .iter()
+        .zip(&deltas)
+        .map(|(p, d)| d.compose(p))
+        .collect();
+    for ((c, d), pose) in result.cameras.iter_mut().zip(&deltas).zip(&poses) {
+        let centre = pose.translation;
+        c.correction_mm = (d.apply_point_f64(centre) - centre).length() * 1000.0;
+        c.correction_deg = d.rotation_angle().to_degrees();
+        c.camera_to_world = d.compose(pose).to_rows();
+    }
+    let mut merged = PointCloud::default();
+    for (v, d) in views.iter().zip(&deltas) {
+        let mut cloud = v.points_world.clone();
+        cloud.transform(d);
+        cloud.camera_ids = Some(vec![v.camera; cloud.len()]);
+        merged.append(&cloud);
+    }
+    result.merged = merged;
+    result.corrections = deltas;
+    Some(report)
 }
 
 /// [`merge_shot`] of shot `shot` of a recorded session, with the rig its
