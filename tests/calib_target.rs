@@ -155,13 +155,28 @@ const CORRUPT: Corruption = Corruption {
     missing: 0.3,
 };
 
-/// One bar case: rig `name`, perturbation `seed`, 20 % outliers and 30 %
-/// missing pixels; both gauges; returns the worst (°, mm) per gauge.
-fn bar_case(name: &str, seed: u64) -> [(f64, f64); 2] {
+/// A bar case's data: the true rig, the perturbed one the booth believes,
+/// and every view's observation (20 % outlier, 30 % missing pixels).
+struct Observed {
+    truth: Rig,
+    recorded: Rig,
+    views: Vec<Vec<Option<ViewObservation>>>,
+}
+
+/// The observations of rig `name` from perturbation `seed`, made once per
+/// test binary (the renders are what costs).
+fn observed(name: &str, seed: u64) -> &'static Observed {
+    use std::collections::BTreeMap;
+    use std::sync::{Mutex, OnceLock};
+    static CACHE: OnceLock<Mutex<BTreeMap<(String, u64), &'static Observed>>> = OnceLock::new();
+    let cache = CACHE.get_or_init(|| Mutex::new(BTreeMap::new()));
+    let key = (name.to_string(), seed);
+    if let Some(o) = cache.lock().unwrap().get(&key) {
+        return o;
+    }
     let truth = builtin(name).unwrap().rig();
     let recorded = perturb(&truth, seed, 3.0, 0.03);
     let held = balls(&recorded, seed);
-    let mut out = [(0.0, 0.0); 2];
     let t0 = std::time::Instant::now();
     let views = observe(
         &truth,
@@ -175,18 +190,49 @@ fn bar_case(name: &str, seed: u64) -> [(f64, f64); 2] {
         "{name}: rendered and observed in {:.1} s",
         t0.elapsed().as_secs_f64()
     );
+    let o: &'static Observed = Box::leak(Box::new(Observed {
+        truth,
+        recorded,
+        views,
+    }));
+    *cache.lock().unwrap().entry(key).or_insert(o)
+}
+
+/// The rig calibrated (floor gauge) from [`observed`].
+fn calibrated(name: &str, seed: u64) -> Rig {
+    let o = observed(name, seed);
+    calibrate_observations(
+        "test",
+        "test",
+        &o.recorded,
+        o.views.clone(),
+        &CalibrateOptions::default(),
+    )
+    .unwrap()
+    .rig
+}
+
+/// One bar case: rig `name`, perturbation `seed`, 20 % outliers and 30 %
+/// missing pixels; both gauges; returns the worst (°, mm) per gauge.
+fn bar_case(name: &str, seed: u64) -> [(f64, f64); 2] {
+    let Observed {
+        truth,
+        recorded,
+        views,
+    } = observed(name, seed);
+    let mut out = [(0.0, 0.0); 2];
     for (i, gauge) in [Gauge::Floor, Gauge::Camera(0)].into_iter().enumerate() {
         let mut options = CalibrateOptions::default();
         options.solve.gauge = gauge;
         let output =
-            calibrate_observations("test", "test", &recorded, views.clone(), &options).unwrap();
+            calibrate_observations("test", "test", recorded, views.clone(), &options).unwrap();
         assert!(
             output.report.accepted,
             "{name}: {:?}",
             output.report.refusals
         );
-        let errors = pose_errors(&output.rig, &truth, gauge);
-        let before = worst(&pose_errors(&recorded, &truth, gauge));
+        let errors = pose_errors(&output.rig, truth, gauge);
+        let before = worst(&pose_errors(recorded, truth, gauge));
         out[i] = worst(&errors);
         eprintln!(
             "{name} seed {seed} gauge {gauge:?}: {} shots, {} positions, residual {:.3} mm; before {:.2}° {:.1} mm; after {errors:.4?}; worst {:.4}° {:.3} mm",
@@ -475,17 +521,8 @@ fn a_body_session_merged_from_the_target_calibration_keeps_every_camera_within_1
         .iter()
         .map(|c| session.frame(0, c.id).unwrap())
         .collect();
-    let recorded = perturb(&truth, 11, 3.0, 0.03);
-    let held = balls(&recorded, 11);
-    let calibrated = calibrate(
-        &truth,
-        &recorded,
-        &held,
-        &CORRUPT,
-        &CalibrateOptions::default(),
-        11,
-    )
-    .rig;
+    assert_eq!(truth, observed("booth6", 11).truth);
+    let calibrated = calibrated("booth6", 11);
     let calibration_errors = pose_errors(&calibrated, &truth, Gauge::Floor);
     let merged = merge_shot(
         &calibrated,
@@ -575,4 +612,87 @@ fn a_body_session_merged_from_the_target_calibration_keeps_every_camera_within_1
             assert!(deg < 0.05 && mm < 1.0, "camera {k}: {deg}° {mm} mm");
         }
     }
+}
+
+/// `rig check` on a rig calibrated by the ball (booth6-320x240): on the
+/// empty booth seen by the true rig every camera's floor is where it was
+/// when calibrated (drift ok); with camera 1 turned by 0.3° about a
+/// horizontal axis since, it alone gets a warning, and with 1° a failure;
+/// a pose edited in the rig file after the calibration is a warning.
+#[test]
+fn rig_check_reports_drift_since_the_target_calibration() {
+    use scanbooth::acquire::{Pacing, ReplaySource};
+    use scanbooth::health::{
+        CheckKind, RigCheckOptions, Verdict, check_rig, write_empty_booth_session,
+    };
+    use scanbooth::synth::scan::ScanOptions;
+    let truth = observed("booth6-320x240", 13).truth.clone();
+    let rig = calibrated("booth6-320x240", 13);
+    let check = |true_rig: &Rig, rig: &Rig| {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("empty");
+        let options = ScanOptions {
+            seed: 3,
+            shots: 3,
+            ..ScanOptions::default()
+        };
+        write_empty_booth_session(&dir, "empty", true_rig, None, &options).unwrap();
+        let source = ReplaySource::open(&dir, Pacing::AsFastAsPossible).unwrap();
+        check_rig(rig, Box::new(source), &RigCheckOptions::default()).unwrap()
+    };
+    let drift_of = |report: &scanbooth::health::RigCheckReport| -> Vec<(Verdict, f64, f64)> {
+        report
+            .cameras
+            .iter()
+            .map(|c| {
+                let d = c.drift.as_ref().unwrap();
+                (
+                    c.finding(CheckKind::Drift).unwrap().verdict,
+                    d.floor_turn_deg.unwrap_or(f64::NAN),
+                    d.floor_height_change_mm.unwrap_or(f64::NAN),
+                )
+            })
+            .collect()
+    };
+    let report = check(&truth, &rig);
+    let still = drift_of(&report);
+    eprintln!("unmoved: {still:.4?}");
+    assert!(still.iter().all(|d| d.0 == Verdict::Ok), "{report}");
+    assert!(format!("{report}").contains("calibrated with the target on"));
+    // Camera 1 turned about a horizontal axis through its centre.
+    for (deg, expected) in [(0.3, Verdict::Warning), (1.0, Verdict::Fail)] {
+        let mut moved = truth.clone();
+        let pose = moved.cameras[1].camera_to_world().unwrap();
+        let turn = glam::DMat3::from_axis_angle(
+            DVec3::new(1.0, 0.0, 0.3).normalize(),
+            f64::to_radians(deg),
+        );
+        moved.cameras[1].camera_to_world =
+            RigidTransform::new(turn * pose.rotation, pose.translation).to_rows();
+        let d = drift_of(&check(&moved, &rig));
+        eprintln!("camera 1 turned {deg}°: {d:.4?}");
+        assert_eq!(d[1].0, expected, "{d:?}");
+        assert!((d[1].1 - deg).abs() < 0.08, "{d:?}");
+        assert!(
+            d.iter()
+                .enumerate()
+                .all(|(k, x)| k == 1 || x.0 == Verdict::Ok)
+        );
+    }
+    // Edited after the calibration.
+    let mut edited = rig.clone();
+    edited.cameras[4].camera_to_world[1][3] += 0.004;
+    let report = check(&truth, &edited);
+    let c4 = report.camera(4).unwrap();
+    assert_eq!(
+        c4.finding(CheckKind::Drift).unwrap().verdict,
+        Verdict::Warning
+    );
+    assert!(
+        c4.drift
+            .as_ref()
+            .unwrap()
+            .pose_changed
+            .is_some_and(|(_, mm)| (mm - 4.0).abs() < 1e-6)
+    );
 }

@@ -14,6 +14,7 @@ use std::time::{Duration, Instant};
 
 use super::RigCheckOptions;
 use crate::acquire::{CameraStream, Frame, Poll};
+use crate::io::depth_png::DepthImage;
 
 /// Longest single wait of a poll: short enough that the deadlines are kept
 /// to within 50 ms.
@@ -46,9 +47,15 @@ pub struct CameraFrames {
     pub sequences: Vec<u64>,
     /// The last frame received, kept for the floor check.
     pub last: Option<Frame>,
+    /// The depth images of the last [`RECENT_FRAMES`] frames (oldest
+    /// first; the last is `last`'s), for the drift check's mean floor.
+    pub recent: Vec<DepthImage>,
     /// Why collection stopped.
     pub end: StreamEnd,
 }
+
+/// Depth images kept per camera for the drift check ([`CameraFrames::recent`]).
+pub const RECENT_FRAMES: usize = 5;
 
 fn collect_one(
     mut stream: Box<dyn CameraStream>,
@@ -60,6 +67,7 @@ fn collect_one(
         timestamps_ns: Vec::new(),
         sequences: Vec::new(),
         last: None,
+        recent: Vec::new(),
         end: StreamEnd::Enough,
     };
     let deadline = start + options.max_duration;
@@ -87,6 +95,10 @@ fn collect_one(
             Ok(Poll::Frame(frame)) => {
                 out.timestamps_ns.push(frame.timestamp_ns);
                 out.sequences.push(frame.sequence);
+                if out.recent.len() == RECENT_FRAMES {
+                    out.recent.remove(0);
+                }
+                out.recent.push(frame.depth.clone());
                 out.last = Some(frame);
             }
             Ok(Poll::Pending) => {}
@@ -125,6 +137,7 @@ pub fn collect_frames(
                     timestamps_ns: Vec::new(),
                     sequences: Vec::new(),
                     last: None,
+                    recent: Vec::new(),
                     end: StreamEnd::Failed("the stream's reader panicked".to_string()),
                 })
             })

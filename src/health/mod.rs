@@ -73,12 +73,20 @@
 //!    is invisible on an empty floor: `scanbooth calib refine` with a person
 //!    in the booth finds it.
 //!
+//! 5. **Drift since the target calibration** ([`CheckKind::Drift`],
+//!    [`drift`]), for a rig marked by `scanbooth calib target`: each
+//!    camera's floor today against the floor it saw when calibrated (same
+//!    estimator): turned above 0.1° or moved above 3 mm → *warning*
+//!    (recalibrate soon), above 0.5° or 20 mm → *fail*; a pose in the rig
+//!    file that is no longer the calibrated one → *warning*.
+//!
 //! The rig verdict decides the exit code of `scanbooth rig check`: 0 when no
 //! camera fails (warnings included), 1 when one does. A bad rig file or
 //! session is an error ([`HealthError`], exit 2), not a failed check.
 
 pub mod broken;
 pub mod collect;
+pub mod drift;
 pub mod floor;
 pub mod overlap;
 pub mod report;
@@ -176,6 +184,8 @@ pub enum CheckKind {
     Pose,
     /// Agreement with the neighbouring views.
     Overlap,
+    /// Movement since the last calibration by the target ([`drift`]).
+    Drift,
 }
 
 /// One check's result for one camera.
@@ -219,6 +229,8 @@ pub struct CameraCheck {
     pub dropped_frames: u64,
     /// The floor measurement, when the floor was found.
     pub floor: Option<FloorMeasurement>,
+    /// For a rig calibrated by the target: the drift since ([`drift`]).
+    pub drift: Option<drift::TargetDrift>,
     /// Every check's finding, in check order.
     pub findings: Vec<Finding>,
 }
@@ -468,6 +480,7 @@ fn check_camera(
         fps: None,
         dropped_frames: 0,
         floor: None,
+        drift: None,
         findings: Vec::new(),
     };
     let device = if camera.device.is_empty() {
@@ -576,6 +589,13 @@ fn check_camera(
             Some(points_world)
         }
     };
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    if let Some((d, finding)) = drift::judge_drift(rig, camera, &frames.recent, options.seed, now) {
+        check.drift = Some(d);
+        check.findings.push(finding);
+    }
     Ok((check, points))
 }
 

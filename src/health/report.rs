@@ -65,6 +65,30 @@ impl fmt::Display for RigCheckReport {
                 writeln!(f, "\n  do: {}", x.action)?;
             }
         }
+        if let Some(d) = self.cameras.iter().find_map(|c| c.drift.as_ref()) {
+            writeln!(
+                f,
+                "calibrated with the target on {}{}; drift per camera (floor turn °, height mm): {}",
+                d.calibrated,
+                d.age_days
+                    .map(|a| format!(" ({a:.0} days ago)"))
+                    .unwrap_or_default(),
+                self.cameras
+                    .iter()
+                    .map(|c| {
+                        let d = c.drift.as_ref();
+                        match (
+                            d.and_then(|d| d.floor_turn_deg),
+                            d.and_then(|d| d.floor_height_change_mm),
+                        ) {
+                            (Some(t), Some(h)) => format!("{} {t:.2}° {h:+.1}", c.camera),
+                            _ => format!("{} -", c.camera),
+                        }
+                    })
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )?;
+        }
         if !self.unknown_cameras.is_empty() {
             writeln!(
                 f,
