@@ -177,6 +177,61 @@ property float y\nproperty float z\nend_header\n"
         },
     ),
     (
+        "version: the rig has `target`, a field of format version 2; expected version 2, got 1",
+        |d| {
+            let f = rig_with(d, "v1.json", |v| {
+                v["target"] = serde_json::json!({"ball_diameter": 0.2});
+            });
+            run(&["calib", "check", &f], d)
+        },
+    ),
+    (
+        "target.ball_diameter: ball diameter must be in [0.05, 1] m, got 20",
+        |d| {
+            let f = rig_with(d, "cm.json", |v| {
+                v["version"] = serde_json::json!(2);
+                v["target"] = serde_json::json!({"ball_diameter": 20.0});
+            });
+            run(&["calib", "check", &f], d)
+        },
+    ),
+    (
+        "…session.json: rig.cameras[0].width is 160, the rig file says 640: record with this rig's cameras, or pass the rig they belong to",
+        |d| {
+            let s = root().join("fixtures/sessions/tiny");
+            run(
+                &[
+                    "calib",
+                    "target",
+                    s.to_str().unwrap(),
+                    "--rig",
+                    "booth6",
+                    "--out",
+                    "o.json",
+                ],
+                d,
+            )
+        },
+    ),
+    (
+        "calib target refused: the ball positions do not constrain 6 cameras:…camera 0: saw the ball together with another camera at 1 position(s); need at least 4, spread over its view",
+        |d| {
+            let s = root().join("fixtures/sessions/tiny");
+            run(
+                &[
+                    "calib",
+                    "target",
+                    s.to_str().unwrap(),
+                    "--rig",
+                    "booth6-160x120",
+                    "--out",
+                    "o.json",
+                ],
+                d,
+            )
+        },
+    ),
+    (
         "…: no session.json: not a session folder (or recording crashed before its first manifest)",
         |d| {
             std::fs::create_dir_all(d.join("photos")).unwrap();

@@ -111,6 +111,13 @@ fn print_table(r: &TargetReport) {
             (Some(h), Some(t)) => format!("{h:+9.1} mm  {t:5.2}°"),
             _ => "        —".to_string(),
         };
+        if c.verdict == "refused" {
+            println!(
+                "  {:>6}  {:<10}  {:>4}  {:>4}  {:>9}  {:>17}  {:>16}  {}",
+                c.camera, c.verdict, c.detections, c.positions, "—", "—", "—", floor
+            );
+            continue;
+        }
         println!(
             "  {:>6}  {:<10}  {:>4}  {:>4}  {:>6.2} mm  {:>6.2}° {:>6.1} mm  {:>6.3}° {:>5.2} mm  {}",
             c.camera,
