@@ -380,7 +380,7 @@ fn several_problems_in_one_file_are_all_reported() {
         "  - camera 0: cameras[0].fx: focal length must be > 0 px and finite, got -525"
     );
     assert!(
-        lines[1].contains("unsupported rig format version 2, expected 1"),
+        lines[1].contains("unsupported rig format version 3, expected 1 or 2"),
         "{shown}"
     );
 }
