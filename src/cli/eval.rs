@@ -53,6 +53,11 @@ pub struct AccuracyArgs {
     /// ring6, ring6-320x288, ring6-160x144) or a rig file.
     #[arg(long, default_value = DEFAULT_RIG)]
     rig: PathBuf,
+    /// The booth as it really is, when --rig is only what it believes (a
+    /// rig calibrated by the ball): renders the views, while the sessions
+    /// record and replay --rig (a built-in name or a rig file).
+    #[arg(long)]
+    true_rig: Option<PathBuf>,
     /// People.
     #[arg(long, default_value_t = 60)]
     count: usize,
@@ -148,6 +153,7 @@ pub fn run(command: EvalCommand) -> Result<ExitCode, CliError> {
 fn accuracy(a: &AccuracyArgs) -> Result<ExitCode, CliError> {
     let t0 = Instant::now();
     let rig = resolve_rig(&a.rig)?;
+    let true_rig = a.true_rig.as_deref().map(resolve_rig).transpose()?;
     let model = super::model::load(&a.model)?;
     let assets = Assets::locate()?;
     let people = PeopleGenerator::new(&assets, PopulationOptions::default())?;
@@ -158,6 +164,7 @@ fn accuracy(a: &AccuracyArgs) -> Result<ExitCode, CliError> {
     };
     let options = AccuracyOptions {
         rig,
+        true_rig,
         count: a.count,
         seed: a.seed,
         first: a.first,
@@ -166,11 +173,15 @@ fn accuracy(a: &AccuracyArgs) -> Result<ExitCode, CliError> {
         keep: a.keep,
     };
     eprintln!(
-        "eval accuracy: {} people of band {} (seed {}) on rig {} → {}",
+        "eval accuracy: {} people of band {} (seed {}) on rig {}{} → {}",
         a.count,
         band.name(),
         a.seed,
         options.rig.name,
+        options.true_rig.as_ref().map_or(String::new(), |t| format!(
+            " (views rendered by {})",
+            t.name
+        )),
         a.out.display()
     );
     let bar = ProgressBar::with_draw_target(Some(a.count as u64), ProgressDrawTarget::stderr());

@@ -28,7 +28,7 @@
 //! floor y = 0; the booth's front is +Z), degrees for poses.
 
 use super::people::{PeopleGenerator, SyntheticPerson};
-use super::scan::{ScanError, ScanOptions, write_synthetic_session};
+use super::scan::{ScanError, ScanOptions, write_recorded_shots, write_synthetic_session};
 use crate::body::assets::BodyError;
 use crate::body::freeform::{FreeformDraw, FreeformField};
 use crate::body::macros::{MacroParams, age_value};
@@ -444,10 +444,13 @@ pub const CANONICAL_TRUTH_FILE: &str = "body_canonical.ply";
 /// through the rig's sensor models, sensor noise seeded by `sensor_seed`), with
 /// the ground truth beside it: `ground_truth/body.ply` (posed),
 /// `ground_truth/body_canonical.ply` (canonical), `ground_truth/body.json`
-/// (the [`EvalTruthRecord`]) and `ground_truth/rig.json`.
+/// (the [`EvalTruthRecord`]) and `ground_truth/rig.json`. With `recorded`,
+/// the manifest holds that rig instead (what the booth believes, e.g. a rig
+/// calibrated by the ball) while `rig` still renders the views.
 pub fn write_subject_session(
     dir: &Path,
     rig: &Rig,
+    recorded: Option<&Rig>,
     subject: &EvalSubject,
     sensor_seed: u64,
 ) -> Result<Manifest, ScanError> {
@@ -464,7 +467,19 @@ pub fn write_subject_session(
         subject.person.band.name(),
         subject.person.index
     );
-    let manifest = write_synthetic_session(dir, &id, rig, &subject.mesh, Some(&truth), &options)?;
+    let manifest = match recorded {
+        None => write_synthetic_session(dir, &id, rig, &subject.mesh, Some(&truth), &options)?,
+        Some(recorded) => write_recorded_shots(
+            dir,
+            &id,
+            rig,
+            recorded,
+            &subject.mesh,
+            &vec![&subject.mesh; options.shots],
+            Some(&truth),
+            &options,
+        )?,
+    };
     let path = dir.join(GROUND_TRUTH_DIR).join(CANONICAL_TRUTH_FILE);
     let bytes = encode_mesh_ply(&subject.canonical, PlyEncoding::BinaryLittleEndian)?;
     write_atomic(&path, &bytes).map_err(|source| ScanError::Io { path, source })?;

@@ -152,7 +152,35 @@ pub fn write_synthetic_shots(
     options: &ScanOptions,
 ) -> Result<Manifest, ScanError> {
     let recorded_rig = perturb_rig(true_rig, options.seed)?;
-    let mut writer = SessionWriter::create(dir, &recorded_rig, id)?;
+    write_recorded_shots(
+        dir,
+        id,
+        true_rig,
+        &recorded_rig,
+        mesh,
+        shot_meshes,
+        truth_json,
+        options,
+    )
+}
+
+/// [`write_synthetic_shots`] with the rig the booth believes given:
+/// `true_rig` renders the views (and is `ground_truth/rig.json`),
+/// `recorded_rig` (same cameras, other poses: e.g. a rig calibrated by the
+/// ball) is the manifest's rig, the one a replay merges from. The rigs'
+/// `extrinsic_error` is not applied.
+#[allow(clippy::too_many_arguments)]
+pub fn write_recorded_shots(
+    dir: &Path,
+    id: &str,
+    true_rig: &Rig,
+    recorded_rig: &Rig,
+    mesh: &TriMesh,
+    shot_meshes: &[&TriMesh],
+    truth_json: Option<&serde_json::Value>,
+    options: &ScanOptions,
+) -> Result<Manifest, ScanError> {
+    let mut writer = SessionWriter::create(dir, recorded_rig, id)?;
     for (shot, shot_mesh) in shot_meshes.iter().enumerate() {
         let scene = with_floor(shot_mesh, options.floor_half_size);
         let seed = options.seed.wrapping_add(0x1000 * shot as u64);

@@ -51,6 +51,11 @@ use summary::{Summary, summarise};
 pub struct AccuracyOptions {
     /// The rig the sessions are recorded with (and replayed from).
     pub rig: Rig,
+    /// The booth as it really is, when `rig` is only what it believes (a
+    /// rig calibrated by the ball): it renders the views and is
+    /// `ground_truth/rig.json`, while the sessions record `rig`. Same
+    /// cameras (ids, images) as `rig`. `None`: `rig` itself.
+    pub true_rig: Option<Rig>,
     /// People.
     pub count: usize,
     /// Population seed.
@@ -84,6 +89,9 @@ pub struct ModelSummary {
 pub struct AccuracyRun {
     /// The rig's name.
     pub rig: String,
+    /// The true rig's name, when the views were rendered with another rig
+    /// than the one recorded ([`AccuracyOptions::true_rig`]).
+    pub true_rig: Option<String>,
     /// Image size of the rig's first camera (px).
     pub resolution: (u32, u32),
     /// The band.
@@ -113,6 +121,36 @@ fn sensor_seed(seed: u64, index: usize) -> u64 {
         .wrapping_add(index as u64)
 }
 
+/// `truth` and `rig` have the same cameras in the same order (id and image
+/// size): else an error naming the first difference.
+fn check_same_cameras(truth: &Rig, rig: &Rig) -> Result<(), EvalError> {
+    let what = format!("true rig {} against rig {}", truth.name, rig.name);
+    if truth.cameras.len() != rig.cameras.len() {
+        return Err(super::bad(
+            what,
+            "cameras",
+            format!(
+                "{} camera(s) against {}: expected the same cameras",
+                truth.cameras.len(),
+                rig.cameras.len()
+            ),
+        ));
+    }
+    for (k, (t, r)) in truth.cameras.iter().zip(&rig.cameras).enumerate() {
+        if (t.id, t.width, t.height) != (r.id, r.width, r.height) {
+            return Err(super::bad(
+                what,
+                format!("cameras[{k}]"),
+                format!(
+                    "camera {} {}×{} against camera {} {}×{}: expected the same cameras",
+                    t.id, t.width, t.height, r.id, r.width, r.height
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Runs the benchmark (module docs) with `model`, people from `generator`,
 /// working in `out` (created). `progress(done, total, last)` is called after
 /// each person. Errors only when the benchmark itself cannot go on (a body
@@ -133,13 +171,17 @@ pub fn run_accuracy(
             "expected at least one person",
         ));
     }
-    let problems = options.rig.validate();
-    if let Some(p) = problems.first() {
-        return Err(super::bad(
-            format!("rig {}", options.rig.name),
-            p.field.clone(),
-            p.message.clone(),
-        ));
+    for rig in std::iter::once(&options.rig).chain(options.true_rig.as_ref()) {
+        if let Some(p) = rig.validate().first() {
+            return Err(super::bad(
+                format!("rig {}", rig.name),
+                p.field.clone(),
+                p.message.clone(),
+            ));
+        }
+    }
+    if let Some(truth) = &options.true_rig {
+        check_same_cameras(truth, &options.rig)?;
     }
     let sessions = out.join("sessions");
     let replays = out.join("replays");
@@ -166,7 +208,8 @@ pub fn run_accuracy(
         }
         write_subject_session(
             &session_dir,
-            &options.rig,
+            options.true_rig.as_ref().unwrap_or(&options.rig),
+            options.true_rig.as_ref().map(|_| &options.rig),
             &subject,
             sensor_seed(options.seed, index),
         )?;
@@ -218,6 +261,7 @@ pub fn run_accuracy(
         .map_or((0, 0), |c| (c.width, c.height));
     Ok(AccuracyRun {
         rig: options.rig.name.clone(),
+        true_rig: options.true_rig.as_ref().map(|r| r.name.clone()),
         resolution,
         band: options.band,
         seed: options.seed,
