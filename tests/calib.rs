@@ -420,7 +420,7 @@ type Mutation = (
 fn each_rule_reports_exactly_its_problem() {
     use ProblemKind::*;
     let cases: Vec<Mutation> = vec![
-        ("version", |r| r.version = 2, (Version, None, "version")),
+        ("version", |r| r.version = 3, (Version, None, "version")),
         (
             "no cameras",
             |r| r.cameras.clear(),

@@ -195,7 +195,7 @@ fn observed(name: &str, seed: u64) -> &'static Observed {
         recorded,
         views,
     }));
-    *cache.lock().unwrap().entry(key).or_insert(o)
+    cache.lock().unwrap().entry(key).or_insert(o)
 }
 
 /// The rig calibrated (floor gauge) from [`observed`].
@@ -372,20 +372,37 @@ fn explore_floor_steps() {
     let name = std::env::var("TARGET_RIG").unwrap_or_else(|_| "booth6".into());
     let base = builtin(&name).unwrap().rig();
     let full = base.cameras[1].sensor.clone();
-    let mut variants = vec![("exact", scanbooth::calib::SensorModel::default())];
-    let mut s = scanbooth::calib::SensorModel::default();
-    s.axial_noise = full.axial_noise;
-    variants.push(("noise", s.clone()));
-    let mut s = scanbooth::calib::SensorModel::default();
-    s.disparity = full.disparity;
-    variants.push(("quant", s.clone()));
-    let mut s = scanbooth::calib::SensorModel::default();
-    s.axial_noise = full.axial_noise;
-    s.disparity = full.disparity;
-    variants.push(("noise+quant", s.clone()));
-    let mut s = scanbooth::calib::SensorModel::default();
-    s.lateral_jitter_px = full.lateral_jitter_px;
-    variants.push(("jitter", s.clone()));
+    use scanbooth::calib::SensorModel;
+    let mut variants = vec![("exact", SensorModel::default())];
+    variants.push((
+        "noise",
+        SensorModel {
+            axial_noise: full.axial_noise,
+            ..SensorModel::default()
+        },
+    ));
+    variants.push((
+        "quant",
+        SensorModel {
+            disparity: full.disparity,
+            ..SensorModel::default()
+        },
+    ));
+    variants.push((
+        "noise+quant",
+        SensorModel {
+            axial_noise: full.axial_noise,
+            disparity: full.disparity,
+            ..SensorModel::default()
+        },
+    ));
+    variants.push((
+        "jitter",
+        SensorModel {
+            lateral_jitter_px: full.lateral_jitter_px,
+            ..SensorModel::default()
+        },
+    ));
     variants.push(("full", full.clone()));
     for (label, sensor) in variants {
         let mut cam = base.cameras[1].clone();
