@@ -8,6 +8,8 @@
 //! - [`people`] makes posed synthetic adults (ground truth posed by the
 //!   163-bone rig with DQS);
 //! - [`scan`] records them as sessions with the ground truth beside them;
+//! - [`target`] renders the calibration ball on its stick at scripted
+//!   positions and records it as a session;
 //! - [`training`] draws the default body model's training population;
 //!   [`evaluation`] the accuracy benchmark's, which lies outside the model's
 //!   span by construction.
@@ -19,4 +21,5 @@ pub mod people;
 pub mod raster;
 pub mod scan;
 pub mod sensor;
+pub mod target;
 pub mod training;
