@@ -34,8 +34,9 @@ mod start;
 pub use limbs::LimbChoice;
 use options::check_options;
 pub use options::{
-    DEFAULT_SHAPE_PRIOR_POINTS_REF, FEET_AGREEMENT_DEG, FitOptions, LIMB_SECOND_LOOK_GAIN,
-    RunScore, SECOND_LOOK_ITERATIONS, SHAPE_PRIOR_MIN_SCALE, StageKind, StageOptions,
+    DEFAULT_SHAPE_PRIOR_POINTS_REF, FEET_AGREEMENT_DEG, FEET_UNRELIABLE_DEG, FitOptions,
+    LIMB_SECOND_LOOK_GAIN, RunScore, SECOND_LOOK_ITERATIONS, SHAPE_PRIOR_MIN_SCALE, StageKind,
+    StageOptions,
 };
 
 use super::FitModel;
@@ -511,6 +512,26 @@ fn region_weights(ev: &Evaluator<'_>, samples: &[usize], weights: &[(String, f64
         .collect()
 }
 
+/// The facing trials' starts (degrees about +Y): around the feet's
+/// evidence ± `spread`, ± 2 × `spread` when the feet disagree by more than
+/// [`FEET_AGREEMENT_DEG`]; feet that point apart by more than
+/// [`FEET_UNRELIABLE_DEG`] are no evidence (at 160×120 a foot is a few dozen
+/// noisy points) and the trials fan out ± 2 × `spread` around the booth's
+/// front (0°), which the customer is asked to face; `fallback` without
+/// evidence.
+fn facing_trials(evidence: Option<&FeetEvidence>, spread: f64, fallback: &[f64]) -> Vec<f64> {
+    let fan =
+        |centre: f64, ks: &[f64]| -> Vec<f64> { ks.iter().map(|k| centre + k * spread).collect() };
+    match evidence {
+        Some(e) if e.disagreement_deg <= FEET_AGREEMENT_DEG => fan(e.yaw_deg, &[-1.0, 0.0, 1.0]),
+        Some(e) if e.disagreement_deg <= FEET_UNRELIABLE_DEG => {
+            fan(e.yaw_deg, &[-2.0, -1.0, 0.0, 1.0, 2.0])
+        }
+        Some(_) => fan(0.0, &[-2.0, -1.0, 0.0, 1.0, 2.0]),
+        None => fallback.to_vec(),
+    }
+}
+
 fn bounds(points: impl Iterator<Item = DVec3>) -> (DVec3, DVec3) {
     points.fold(
         (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
@@ -602,17 +623,11 @@ fn fit_impl(
     };
     // Feet that disagree (one foot turned out, a foot off the floor) give a
     // wider fan of trials.
-    let facings: Vec<f64> = match &facing_evidence {
-        Some(e) if e.disagreement_deg <= FEET_AGREEMENT_DEG => [-1.0, 0.0, 1.0]
-            .iter()
-            .map(|k| e.yaw_deg + k * options.facing_spread_deg)
-            .collect(),
-        Some(e) => [-2.0, -1.0, 0.0, 1.0, 2.0]
-            .iter()
-            .map(|k| e.yaw_deg + k * options.facing_spread_deg)
-            .collect(),
-        None => options.facings_deg.clone(),
-    };
+    let facings = facing_trials(
+        facing_evidence.as_ref(),
+        options.facing_spread_deg,
+        &options.facings_deg,
+    );
     // Facings: a short first stage from each; keep the best score.
     let first = &options.stages[0];
     let trial = StageOptions {
@@ -890,6 +905,33 @@ fn fit_impl(
 
 #[cfg(test)]
 mod tests {
+
+    use super::{FeetEvidence, facing_trials};
+
+    #[test]
+    fn facing_trials_follow_reliable_feet_and_the_front_otherwise() {
+        let feet = |yaw_deg: f64, disagreement_deg: f64| FeetEvidence {
+            yaw_deg,
+            disagreement_deg,
+            offset_m: 0.1,
+            points: 300,
+        };
+        let fallback = [0.0, 90.0, 180.0, 270.0];
+        assert_eq!(
+            facing_trials(Some(&feet(170.0, 10.0)), 25.0, &fallback),
+            [145.0, 170.0, 195.0]
+        );
+        assert_eq!(
+            facing_trials(Some(&feet(170.0, 50.0)), 25.0, &fallback),
+            [120.0, 145.0, 170.0, 195.0, 220.0]
+        );
+        // Feet 160° apart: no evidence, the fan is around the booth's front.
+        assert_eq!(
+            facing_trials(Some(&feet(170.0, 160.0)), 25.0, &fallback),
+            [-50.0, -25.0, 0.0, 25.0, 50.0]
+        );
+        assert_eq!(facing_trials(None, 25.0, &fallback), fallback);
+    }
     use super::*;
 
     #[test]

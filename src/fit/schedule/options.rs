@@ -182,6 +182,11 @@ pub const SECOND_LOOK_ITERATIONS: usize = 30;
 /// trials to ± twice [`FitOptions::facing_spread_deg`].
 pub const FEET_AGREEMENT_DEG: f64 = 35.0;
 
+/// Feet whose directions differ by more than this (degrees) are no evidence
+/// of the facing: the trials fan out to ± twice
+/// [`FitOptions::facing_spread_deg`] around the booth's front (0°) instead.
+pub const FEET_UNRELIABLE_DEG: f64 = 70.0;
+
 /// The smallest evidence-scaled shape-prior factor
 /// ([`FitOptions::shape_prior_points_ref`]).
 pub const SHAPE_PRIOR_MIN_SCALE: f64 = 0.05;
