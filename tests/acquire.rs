@@ -16,10 +16,13 @@ use scanbooth::acquire::{
 };
 use scanbooth::calib::{Rig, booth::booth6};
 use scanbooth::geom::{PointCloud, TriMesh};
+use scanbooth::io::depth_png::DepthImage;
 use scanbooth::io::ply::{PlyEncoding, write_cloud_ply};
 use scanbooth::io::session::Session;
 use scanbooth::synth::raster::meshes::icosphere;
+use scanbooth::synth::raster::render_depth;
 use scanbooth::synth::scan::with_floor;
+use scanbooth::synth::sensor::{SensorView, apply_sensor};
 
 fn session_dir(name: &str) -> PathBuf {
     common::repo(&format!("fixtures/sessions/{name}"))
@@ -345,9 +348,10 @@ fn simulated_rig_delivers_six_cameras_at_30_fps_for_one_second() {
             first.depth.valid_count() > 100,
             "camera {camera} sees the scene"
         );
+        // Fresh sensor noise per frame: no two consecutive frames are equal.
         assert!(
-            frames.iter().all(|(f, _)| f.depth == first.depth),
-            "the view is reused"
+            frames.windows(2).all(|w| w[0].0.depth != w[1].0.depth),
+            "camera {camera}: a frame repeats its predecessor's noise"
         );
         // Never early: frame k is delivered no sooner than k / 30 s after start.
         for (k, (_, at)) in frames.iter().enumerate() {
@@ -611,23 +615,74 @@ fn simulated_rig_refuses_bad_parameters_naming_the_field() {
 }
 
 #[test]
-fn sensor_noise_is_applied_once_per_camera_and_seeded() {
+fn sensor_noise_is_fresh_per_frame_and_seeded_by_camera_and_frame() {
     let options = |seed| SimOptions {
-        frames: Some(2),
+        frames: Some(3),
         sensor: true,
         seed,
         ..SimOptions::default()
     };
-    let first = |seed| run_manual(options(seed), 0).0[0].0.depth.clone();
+    let frames_of = |seed, camera| -> Vec<DepthImage> {
+        run_manual(options(seed), camera)
+            .0
+            .into_iter()
+            .map(|(f, _)| f.depth)
+            .collect()
+    };
     let exact = run_manual(faulty(vec![]), 0).0[0].0.depth.clone();
-    assert_eq!(first(1), first(1));
-    assert_ne!(first(1), first(2));
-    assert_ne!(first(1), exact, "booth6 cameras carry a sensor model");
-    let (frames, _) = run_manual(options(1), 0);
+    let a = frames_of(1, 0);
+    assert_eq!(a.len(), 3);
+    assert_eq!(a, frames_of(1, 0), "the same seed gives the same frames");
+    assert_ne!(a[0], frames_of(2, 0)[0], "another seed, other noise");
+    assert_ne!(a[0], exact, "booth6 cameras carry a sensor model");
+    assert_ne!(a[0], a[1], "frame 1 has noise of its own");
+    assert_ne!(a[1], a[2], "frame 2 has noise of its own");
+    // Frame k is the sensor model's per-frame draw k of the camera's view,
+    // not the synthetic session's draw of the same seed.
+    let rig = small_rig();
+    let camera = rig.camera(0).unwrap();
+    let scene = scene();
+    let view = render_depth(&scene, camera).unwrap();
+    let prepared = SensorView::new(&view, &scene, camera).unwrap();
+    assert_eq!(a[0], prepared.frame_image(1, 0));
+    assert_eq!(a[2], prepared.frame_image(1, 2));
+    assert_ne!(a[0], apply_sensor(&view, &scene, camera, 1).unwrap());
+    // Another camera of the same seed draws other noise in the same frame.
+    let other = rig.camera(1).unwrap();
+    let view1 = render_depth(&scene, other).unwrap();
     assert_eq!(
-        frames[0].0.depth, frames[1].0.depth,
-        "noise is not re-drawn per frame"
+        frames_of(1, 1)[1],
+        SensorView::new(&view1, &scene, other)
+            .unwrap()
+            .frame_image(1, 1)
     );
+    // Two frames of the still scene differ as two noise draws do: about
+    // the same pixels measured, depths that differ at many of them, no bias.
+    let both: Vec<(f64, f64)> = a[0]
+        .data
+        .iter()
+        .zip(&a[1].data)
+        .filter(|(x, y)| **x > 0 && **y > 0)
+        .map(|(x, y)| (f64::from(*x), f64::from(*y)))
+        .collect();
+    let valid = |img: &DepthImage| img.data.iter().filter(|&&d| d > 0).count();
+    assert!(
+        both.len() * 10 >= valid(&a[0]) * 9,
+        "{} common pixels",
+        both.len()
+    );
+    let differ = both.iter().filter(|(x, y)| x != y).count();
+    let bias_mm = both.iter().map(|(x, y)| x - y).sum::<f64>() / both.len() as f64;
+    eprintln!(
+        "frames 0 and 1: {} common pixels, {differ} differ, mean difference {bias_mm:.2} mm",
+        both.len()
+    );
+    assert!(
+        differ * 10 > both.len(),
+        "{differ} of {} differ",
+        both.len()
+    );
+    assert!(bias_mm.abs() < 5.0, "mean difference {bias_mm} mm");
 }
 
 #[test]

@@ -1,7 +1,6 @@
 //! `scanbooth capture` end to end with the simulated rig: six cameras at
 //! 30 fps for 5 s, a camera that disconnects, and the process killed with
-//! SIGKILL mid-capture (issue 4's acquisition tests), then `scanbooth merge`
-//! on a captured session.
+//! SIGKILL mid-capture, then `scanbooth merge` on a captured session.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -168,6 +167,28 @@ fn six_cameras_at_30_fps_for_5_s_persist_every_frame() {
         if kept_up {
             assert_eq!(persisted, shots as u64, "{cam}");
         }
+    }
+    // The simulated rig draws fresh sensor noise per frame: the gate's
+    // "standing still" compares the last two shots of the still body and
+    // reads the sensor's noise floor (per camera 3.2-3.7 mm in five 5 s
+    // captures, 2026-12-22), not the 0.0 mm of frames that repeat the first.
+    let still = report["quality"]["checks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["id"] == "standing_still")
+        .unwrap();
+    assert_eq!(still["verdict"], "pass", "{still}");
+    let figures = still["figures"].as_array().unwrap();
+    assert!(!figures.is_empty(), "{still}");
+    let values: Vec<String> = figures
+        .iter()
+        .map(|f| format!("{:.2}", f["value"].as_f64().unwrap()))
+        .collect();
+    eprintln!("standing still, per camera (mm): {}", values.join(", "));
+    for f in figures {
+        let mm = f["value"].as_f64().unwrap();
+        assert!((1.0..=6.0).contains(&mm), "{f}");
     }
     for (camera, stamps) in replay_all(&dir) {
         let listed = frames_listed(&session, camera);

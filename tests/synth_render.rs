@@ -701,3 +701,79 @@ fn lateral_jitter_moves_samples_across_edges_at_the_gaussian_rate() {
     }
     assert!(out.iter().all(|&z| z == 0.0 || z == 1.0 || z == 2.0));
 }
+
+/// The simulated rig's per-frame sampler (`SensorView::frame_image`)
+/// against the sessions' (`apply_sensor`) on a booth camera's full Kinect
+/// model (jitter, grazing dropout, flying pixels, axial noise, disparity,
+/// missing pixels): a wall at 1.5 m with a ball in front of it, eight draws
+/// of each. The same share of pixels measured, the same mean depth, and —
+/// what the quality gate's "standing still" reads — the same mean
+/// |Δdepth| between two draws.
+#[test]
+fn frame_draws_have_the_statistics_of_session_draws() {
+    use scanbooth::quality::still::trimmed_mean;
+    use scanbooth::synth::sensor::SensorView;
+    let rig = booth6(640, 480);
+    let mut cam = rig.cameras[1].clone();
+    cam.camera_to_world = IDENTITY_ROWS;
+    let wall = quad(DVec3::new(0.0, 0.0, 1.5), DVec3::X, DVec3::Y, 2.0);
+    let ball = icosphere(Vec3::new(-0.3, 0.0, 1.1), 0.2, 3);
+    let offset = ball.positions.len() as u32;
+    let mut scene = ball;
+    scene.positions.extend(&wall.positions);
+    scene
+        .triangles
+        .extend(wall.triangles.iter().map(|t| t.map(|i| i + offset)));
+    let view = render_depth(&scene, &cam).unwrap();
+    let prepared = SensorView::new(&view, &scene, &cam).unwrap();
+    let session: Vec<_> = (0..8u64)
+        .map(|seed| apply_sensor(&view, &scene, &cam, seed).unwrap())
+        .collect();
+    let frames: Vec<_> = (0..8u64).map(|k| prepared.frame_image(5, k)).collect();
+    let summary = |images: &[scanbooth::io::depth_png::DepthImage]| {
+        let n = images[0].data.len() as f64;
+        let valid = images
+            .iter()
+            .map(|i| i.data.iter().filter(|&&d| d > 0).count() as f64 / n)
+            .sum::<f64>()
+            / images.len() as f64;
+        // Mean stored depth on the wall's centre (the ball covers the left).
+        let wall: Vec<f64> = images
+            .iter()
+            .flat_map(|i| {
+                (100..380).flat_map(move |v| (480..620).map(move |u| i.data[v * 640 + u]))
+            })
+            .filter(|&d| d > 0)
+            .map(f64::from)
+            .collect();
+        let mean_wall = wall.iter().sum::<f64>() / wall.len() as f64;
+        // Trimmed mean |Δ| between consecutive draws, over pixels in both.
+        let still = images
+            .windows(2)
+            .map(|w| {
+                let mut d: Vec<f64> = w[0]
+                    .data
+                    .iter()
+                    .zip(&w[1].data)
+                    .filter(|(a, b)| **a > 0 && **b > 0)
+                    .map(|(a, b)| (f64::from(*a) - f64::from(*b)).abs())
+                    .collect();
+                trimmed_mean(&mut d).unwrap()
+            })
+            .sum::<f64>()
+            / (images.len() - 1) as f64;
+        (valid, mean_wall, still)
+    };
+    let (v0, m0, s0) = summary(&session);
+    let (v1, m1, s1) = summary(&frames);
+    eprintln!(
+        "session draws: {:.2} % measured, wall {m0:.2} mm, still {s0:.2} mm; \
+         frame draws: {:.2} %, {m1:.2} mm, {s1:.2} mm",
+        100.0 * v0,
+        100.0 * v1
+    );
+    assert!((v0 - v1).abs() < 0.003, "measured {v0} vs {v1}");
+    assert!((m0 - m1).abs() < 0.5, "wall depth {m0} vs {m1} mm");
+    assert!((s0 / s1 - 1.0).abs() < 0.05, "still {s0} vs {s1} mm");
+    assert!(s1 > 1.0, "two draws differ: {s1} mm");
+}

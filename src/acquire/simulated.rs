@@ -5,15 +5,22 @@
 //! **Rendering.** Each camera's view is rendered once: by
 //! [`FrameSource::into_streams`] for all cameras in parallel before the
 //! capture starts (a stream taken from [`SimulatedRig::streams`] renders on
-//! its first `poll` instead): `synth::raster::render_depth`, then
-//! `synth::sensor::apply_sensor` with the options' seed when
-//! [`SimOptions::sensor`] is set (each camera gets its own noise, keyed by
-//! the seed and its id), else the exact depth in the camera's units. Every
-//! later frame *reuses that image unchanged*: rendering 640×480 costs 5-12
-//! ms per view, and six cameras at 30 fps on two cores could not afford it
-//! per frame; the scene is static anyway. (A first `poll` that renders may
-//! take longer than its `wait`: the one exception to the `CameraStream`
-//! rule.)
+//! its first `poll` instead), with `synth::raster::render_depth`; the scene
+//! is static, and rendering 640×480 costs 5-12 ms per view, which six
+//! cameras at 30 fps on two cores could not afford per frame. (A first
+//! `poll` that renders may take longer than its `wait`: the one exception
+//! to the `CameraStream` rule.)
+//!
+//! **Noise.** With [`SimOptions::sensor`] every frame is a fresh draw of the
+//! camera's sensor model (`synth::sensor::SensorView::frame_image`, keyed by
+//! the options' seed, the camera id and the slot `k`; the same model as
+//! `synth::sensor::apply_sensor`, drawn with the per-frame sampler of
+//! `synth::frames`), so two frames of a still scene differ as two
+//! frames of a real camera do; without it every frame is the exact depth in
+//! the camera's units. A slot's image is made before the stream waits for its
+//! due time (so the frame leaves on time), and while time remains the next
+//! slots' images too (up to [`PREFETCH_FRAMES`]); they are kept when the wait
+//! runs out.
 //!
 //! **Pacing.** All streams of a source share one start instant (the first
 //! `poll` of any of them, after its image exists). Frame slot `k` of every camera is due at
@@ -51,7 +58,7 @@
 //! With [`SimOptions::frames`] = `Some(n)` the stream ends ([`Poll::End`])
 //! after slot `n − 1`, whether the last slots were delivered or not.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::sync::{Arc, OnceLock};
 use std::time::{Duration, Instant};
 
@@ -65,8 +72,12 @@ use crate::calib::{Camera, Rig};
 use crate::geom::TriMesh;
 use crate::io::depth_png::DepthImage;
 use crate::synth::raster::{SynthError, check_intrinsics, render_depth};
-use crate::synth::sensor::{apply_sensor, check_sensor};
+use crate::synth::sensor::{SensorView, check_sensor};
 use rayon::prelude::*;
+
+/// Frames a simulated camera makes ahead of their due time (its noise is
+/// drawn while it waits: 4 frames = 133 ms at 30 fps, 1.2 MB at 320×240).
+pub const PREFETCH_FRAMES: usize = 4;
 
 /// Offset of every simulated timestamp (ns): slot 0 is at 1 s.
 pub const TIMESTAMP_OFFSET_NS: u64 = 1_000_000_000;
@@ -85,7 +96,8 @@ pub struct SimOptions {
     pub jitter_ns: f64,
     /// Seed of the sensor noise, the jitter and garbage frames.
     pub seed: u64,
-    /// Apply each camera's sensor model (else exact depth).
+    /// Apply each camera's sensor model, a fresh draw per frame (else
+    /// exact depth).
     pub sensor: bool,
     /// Injected faults (module docs).
     pub faults: Vec<Fault>,
@@ -299,7 +311,7 @@ impl FrameSource for SimulatedRig {
     fn into_streams(self: Box<Self>) -> Result<Vec<Box<dyn CameraStream>>, AcquireError> {
         let mut streams = self.streams();
         streams.par_iter_mut().try_for_each(|s| {
-            s.image = Some(s.render()?);
+            s.view = Some(s.render()?);
             Ok::<(), AcquireError>(())
         })?;
         Ok(streams
@@ -319,6 +331,32 @@ struct CameraFaults {
     corrupt: BTreeMap<u64, Corruption>,
 }
 
+/// A camera's rendered view, ready to make frames from.
+#[derive(Debug)]
+enum View {
+    /// The exact depth image, every frame the same.
+    Exact(DepthImage),
+    /// The view prepared for the sensor model: a fresh draw per frame.
+    Sensor(Box<SensorView>),
+}
+
+impl View {
+    /// The image of slot `k`.
+    fn frame(&self, seed: u64, k: u64) -> DepthImage {
+        match self {
+            View::Exact(image) => image.clone(),
+            View::Sensor(view) => view.frame_image(seed, k),
+        }
+    }
+
+    fn size(&self) -> (u32, u32) {
+        match self {
+            View::Exact(image) => (image.width, image.height),
+            View::Sensor(view) => (view.camera().width, view.camera().height),
+        }
+    }
+}
+
 /// One simulated camera's stream (module docs).
 #[derive(Debug)]
 pub struct SimStream {
@@ -330,7 +368,10 @@ pub struct SimStream {
     jitter_ns: f64,
     frames: Option<u64>,
     faults: CameraFaults,
-    image: Option<DepthImage>,
+    view: Option<View>,
+    /// Images made ahead for slots whose due time has not come yet, by
+    /// ascending slot (at most [`PREFETCH_FRAMES`]).
+    ready: VecDeque<(u64, DepthImage)>,
     slot: u64,
     done: bool,
     clock: Arc<dyn Clock>,
@@ -376,7 +417,8 @@ impl SimStream {
             jitter_ns: rig.options.jitter_ns,
             frames: rig.options.frames,
             faults,
-            image: None,
+            view: None,
+            ready: VecDeque::new(),
             slot: 0,
             done: false,
             clock: Arc::clone(&rig.clock),
@@ -431,16 +473,49 @@ impl SimStream {
         t
     }
 
-    fn render(&self) -> Result<DepthImage, AcquireError> {
+    /// Whether slot `k` delivers an image of the view (not a fault, within
+    /// the frame limit).
+    fn delivers_view(&self, k: u64) -> bool {
+        self.frames.is_none_or(|n| k < n)
+            && self.faults.disconnect.is_none_or(|d| k < d)
+            && !self.faults.corrupt.contains_key(&k)
+            && !self.skipped(k)
+    }
+
+    /// Makes slot `k`'s image if it is not made yet, then the images of the
+    /// slots after it (up to [`PREFETCH_FRAMES`] in all) while the clock is
+    /// before `until`.
+    fn make_ahead(&mut self, k: u64, until: Instant) {
+        let Some(view) = &self.view else { return };
+        while self.ready.front().is_some_and(|(slot, _)| *slot < k) {
+            self.ready.pop_front();
+        }
+        if self.delivers_view(k) && self.ready.front().is_none_or(|(slot, _)| *slot != k) {
+            self.ready.push_front((k, view.frame(self.seed, k)));
+        }
+        let mut next = self.ready.back().map_or(k, |(slot, _)| *slot) + 1;
+        while self.ready.len() < PREFETCH_FRAMES
+            && self.clock.now() < until
+            && next < k + 2 * PREFETCH_FRAMES as u64
+        {
+            if self.delivers_view(next) {
+                self.ready.push_back((next, view.frame(self.seed, next)));
+            }
+            next += 1;
+        }
+    }
+
+    fn render(&self) -> Result<View, AcquireError> {
         let err = |source| AcquireError::Render {
             camera: self.camera.id,
             source,
         };
         let view = render_depth(&self.scene, &self.camera).map_err(err)?;
         if self.sensor {
-            apply_sensor(&view, &self.scene, &self.camera, self.seed).map_err(err)
+            let prepared = SensorView::new(&view, &self.scene, &self.camera).map_err(err)?;
+            Ok(View::Sensor(Box::new(prepared)))
         } else {
-            Ok(view.to_depth_image(&self.camera))
+            Ok(View::Exact(view.to_depth_image(&self.camera)))
         }
     }
 }
@@ -454,9 +529,9 @@ impl CameraStream for SimStream {
         if self.done {
             return Ok(Poll::End);
         }
-        if self.image.is_none() {
+        if self.view.is_none() {
             match self.render() {
-                Ok(image) => self.image = Some(image),
+                Ok(view) => self.view = Some(view),
                 Err(e) => {
                     self.done = true;
                     return Err(e);
@@ -476,9 +551,15 @@ impl CameraStream for SimStream {
             break;
         }
         let k = self.slot;
+        let corruption = self.faults.corrupt.get(&k).copied();
         let due = start
             .checked_add(Duration::from_nanos(self.offset_ns(k)))
             .unwrap_or(start);
+        // The slot's image, and the next slots' while there is time, before
+        // the wait: the frame leaves on time even when the machine is busy.
+        let polled = self.clock.now();
+        let until = due.min(polled.checked_add(wait).unwrap_or(due));
+        self.make_ahead(k, until);
         if !wait_for(self.clock.as_ref(), due, wait) {
             return Ok(Poll::Pending);
         }
@@ -489,7 +570,6 @@ impl CameraStream for SimStream {
                 reason: format!("simulated disconnect at frame {k}"),
             });
         }
-        let corruption = self.faults.corrupt.get(&k).copied();
         if corruption == Some(Corruption::Unreadable) {
             self.done = true;
             return Err(AcquireError::BadFrame {
@@ -498,17 +578,25 @@ impl CameraStream for SimStream {
             });
         }
         // Rendered above; `None` cannot happen here.
-        let Some(image) = &self.image else {
+        let Some(view) = &self.view else {
             return Ok(Poll::End);
         };
+        let (width, height) = view.size();
         let depth = match corruption {
-            None | Some(Corruption::Unreadable) => image.clone(),
-            Some(Corruption::WrongSize) => {
-                DepthImage::new((image.width / 2).max(1), (image.height / 2).max(1))
+            // Made ahead by `make_ahead` (a later slot's image stays queued).
+            None | Some(Corruption::Unreadable) => {
+                if self.ready.front().is_some_and(|(slot, _)| *slot == k) {
+                    self.ready
+                        .pop_front()
+                        .map_or_else(|| view.frame(self.seed, k), |(_, i)| i)
+                } else {
+                    view.frame(self.seed, k)
+                }
             }
+            Some(Corruption::WrongSize) => DepthImage::new((width / 2).max(1), (height / 2).max(1)),
             Some(Corruption::Garbage) => {
                 let mut rng = self.rng(2, k);
-                let mut garbage = DepthImage::new(image.width, image.height);
+                let mut garbage = DepthImage::new(width, height);
                 for d in &mut garbage.data {
                     *d = rng.next_u32() as u16;
                 }

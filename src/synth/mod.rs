@@ -4,7 +4,8 @@
 //!   planes: the oracle for back-projection tests and the tiny fixture;
 //! - [`raster`] z-buffers triangle meshes into depth images;
 //! - [`sensor`] applies the rig's sensor models (noise, quantisation,
-//!   dropout, flying pixels) with a seed;
+//!   dropout, flying pixels) with a seed; [`frames`] draws it anew for
+//!   every frame of the simulated rig;
 //! - [`people`] makes posed synthetic adults (ground truth posed by the
 //!   163-bone rig with DQS);
 //! - [`scan`] records them as sessions with the ground truth beside them;
@@ -14,6 +15,7 @@
 pub mod analytic;
 pub mod evaluation;
 pub mod fixtures;
+pub mod frames;
 pub mod people;
 pub mod raster;
 pub mod scan;

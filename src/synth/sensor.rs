@@ -36,11 +36,21 @@
 //! depth. The same seed, view and camera give the same bytes on every
 //! platform; cameras of a rig get independent noise.
 //!
+//! **Frames of a static scene** ([`SensorView`]): the simulated rig renders
+//! each camera's view once and draws fresh noise for every frame
+//! ([`SensorView::frame_image`], keyed by the seed, the camera and the
+//! frame): steps 2 and 3 depend only on the scene and are prepared once per
+//! view, and the frame's draws come from the faster sampler of
+//! [`super::frames`] (the same model; the jitter offsets, missing pixels
+//! and normals from tables, see there), so a frame costs a fraction of a
+//! session's draw.
+//!
 //! **Extrinsic error**: [`perturb_rig`] returns the rig the booth *believes*
 //! it has: images are simulated with the true rig, the session records the
 //! perturbed one, so calibration error shows up downstream as misaligned
 //! views, as it does in a real booth.
 
+use super::frames::FrameTables;
 use super::raster::{
     NO_TRIANGLE, RenderedView, SynthError, check_intrinsics, depth_to_raw, render_depth,
 };
@@ -161,93 +171,112 @@ pub fn check_sensor(camera: &Camera) -> Result<(), SynthError> {
 /// The sensor's measured depth per pixel (m, row-major, 0 = no measurement)
 /// before storage rounding: steps 1-6 of the module docs. `mesh` must be the
 /// mesh `view` was rendered from (for the face normals), `camera` the camera
-/// it was rendered for.
+/// it was rendered for. The same as [`SensorView::new`] then
+/// [`SensorView::session_m`].
 pub fn simulate_depth_m(
     view: &RenderedView,
     mesh: &TriMesh,
     camera: &Camera,
     seed: u64,
 ) -> Result<Vec<f32>, SynthError> {
-    check_intrinsics(camera)?;
-    check_sensor(camera)?;
-    if (view.width, view.height) != (camera.width, camera.height)
-        || view.depth_m.len() != view.width as usize * view.height as usize
-        || view.triangle.len() != view.depth_m.len()
-    {
-        return Err(SynthError::ViewSize {
-            camera: camera.id,
-            view_width: view.width,
-            view_height: view.height,
-            camera_width: camera.width,
-            camera_height: camera.height,
-        });
-    }
-    if let Some(&triangle) = view
-        .triangle
-        .iter()
-        .find(|&&t| t != NO_TRIANGLE && t as usize >= mesh.triangles.len())
-    {
-        return Err(SynthError::TriangleOutOfRange {
-            triangle,
-            triangle_count: mesh.triangles.len(),
-        });
-    }
-    mesh.validate().map_err(SynthError::Mesh)?;
-    let world_to_camera = camera
-        .camera_to_world()
-        .map_err(|source| SynthError::NotRigid {
-            camera: camera.id,
-            source,
-        })?
-        .inverse();
+    Ok(SensorView::new(view, mesh, camera)?.session_m(seed))
+}
 
-    let s = &camera.sensor;
-    let (w, h) = (view.width as usize, view.height as usize);
-    let far_side = if s.flying_pixel_prob > 0.0 {
-        flying_far_side(view, camera.depth_max)
-    } else {
-        Vec::new()
-    };
-    let cos_limit = if s.grazing_dropout_deg > 0.0 {
-        Some(s.grazing_dropout_deg.to_radians().cos())
-    } else {
-        None
-    };
-    let mut jitter_rng = sensor_rng(seed, camera.id, SensorStream::Jitter);
-    let mut flying_rng = sensor_rng(seed, camera.id, SensorStream::Flying);
-    let mut noise_rng = sensor_rng(seed, camera.id, SensorStream::Noise);
-    let mut missing_rng = sensor_rng(seed, camera.id, SensorStream::Missing);
+/// What the sensor model needs of one source pixel, fixed by the scene.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct SourcePixel {
+    /// The rendered depth (m); 0 when the pixel sees nothing or is dropped
+    /// at a grazing angle (step 2).
+    pub(super) z: f32,
+    /// The far side of a depth edge (m, step 3); 0 when the pixel is not at
+    /// an edge or flying pixels are off.
+    pub(super) far: f32,
+    /// σ(z) of the axial noise at `z` (m; step 4 of a pixel that does not fly).
+    pub(super) sigma: f32,
+}
 
-    let mut out = vec![0f32; w * h];
-    for v in 0..h {
-        for u in 0..w {
-            // 1. lateral jitter: the source pixel.
-            let (su, sv) = if s.lateral_jitter_px > 0.0 {
-                let du: f64 = jitter_rng.sample(StandardNormal);
-                let dv: f64 = jitter_rng.sample(StandardNormal);
-                let su = (u as f64 + du * s.lateral_jitter_px).round();
-                let sv = (v as f64 + dv * s.lateral_jitter_px).round();
-                (su, sv)
-            } else {
-                (u as f64, v as f64)
-            };
-            // 6 is drawn for every pixel so the missing pattern ignores the scene.
-            let missing =
-                s.missing_fraction > 0.0 && missing_rng.random::<f64>() < s.missing_fraction;
-            if su < 0.0 || sv < 0.0 || su >= w as f64 || sv >= h as f64 {
-                continue;
-            }
-            let k_src = sv as usize * w + su as usize;
-            let mut z = f64::from(view.depth_m[k_src]);
-            if z <= 0.0 {
-                continue;
-            }
-            // 2. grazing-angle dropout.
-            if let Some(cos_limit) = cos_limit {
-                let t = view.triangle[k_src];
-                if let Some(tri) = mesh.triangles.get(t as usize) {
+/// A rendered view prepared for the sensor model: validated once, with the
+/// scene-dependent parts of steps 2 and 3 (the grazing-angle test and the
+/// far side of a depth edge, per source pixel) computed once, so that a new
+/// noise draw (a new frame of a static scene, [`SensorView::frame_image`])
+/// costs only the random steps. About 12 bytes per pixel.
+#[derive(Debug, Clone)]
+pub struct SensorView {
+    pub(super) camera: Camera,
+    pub(super) width: u32,
+    pub(super) height: u32,
+    pub(super) source: Vec<SourcePixel>,
+    pub(super) frames: FrameTables,
+}
+
+impl SensorView {
+    /// Checks `view` against `camera` (size, intrinsics, sensor parameters,
+    /// pose) and `mesh` (the mesh it was rendered from: triangle indices in
+    /// range, valid mesh), and prepares it.
+    pub fn new(
+        view: &RenderedView,
+        mesh: &TriMesh,
+        camera: &Camera,
+    ) -> Result<SensorView, SynthError> {
+        check_intrinsics(camera)?;
+        check_sensor(camera)?;
+        if (view.width, view.height) != (camera.width, camera.height)
+            || view.depth_m.len() != view.width as usize * view.height as usize
+            || view.triangle.len() != view.depth_m.len()
+        {
+            return Err(SynthError::ViewSize {
+                camera: camera.id,
+                view_width: view.width,
+                view_height: view.height,
+                camera_width: camera.width,
+                camera_height: camera.height,
+            });
+        }
+        if let Some(&triangle) = view
+            .triangle
+            .iter()
+            .find(|&&t| t != NO_TRIANGLE && t as usize >= mesh.triangles.len())
+        {
+            return Err(SynthError::TriangleOutOfRange {
+                triangle,
+                triangle_count: mesh.triangles.len(),
+            });
+        }
+        mesh.validate().map_err(SynthError::Mesh)?;
+        let world_to_camera = camera
+            .camera_to_world()
+            .map_err(|source| SynthError::NotRigid {
+                camera: camera.id,
+                source,
+            })?
+            .inverse();
+        let s = &camera.sensor;
+        let w = view.width as usize;
+        let far_side = if s.flying_pixel_prob > 0.0 {
+            flying_far_side(view, camera.depth_max)
+        } else {
+            Vec::new()
+        };
+        let cos_limit =
+            (s.grazing_dropout_deg > 0.0).then(|| s.grazing_dropout_deg.to_radians().cos());
+        let source: Vec<SourcePixel> = (0..view.depth_m.len())
+            .map(|k| {
+                let z = view.depth_m[k];
+                let far = far_side.get(k).copied().flatten().unwrap_or(0.0);
+                let dropped = SourcePixel {
+                    z: 0.0,
+                    far,
+                    sigma: 0.0,
+                };
+                if z <= 0.0 {
+                    return dropped;
+                }
+                if let Some(cos_limit) = cos_limit
+                    && let Some(tri) = mesh.triangles.get(view.triangle[k] as usize)
+                {
                     let [a, b, c] = tri.map(|i| mesh.positions[i as usize].as_dvec3());
                     let n_cam = world_to_camera.rotation * (b - a).cross(c - a);
+                    let (su, sv) = ((k % w) as f64, (k / w) as f64);
                     let ray = DVec3::new(
                         (su - camera.cx) / camera.fx,
                         (sv - camera.cy) / camera.fy,
@@ -255,43 +284,114 @@ pub fn simulate_depth_m(
                     );
                     let denom = n_cam.length() * ray.length();
                     if denom > 0.0 && n_cam.dot(ray).abs() / denom < cos_limit {
-                        continue;
+                        return dropped;
                     }
                 }
-            }
-            // 3. flying pixels.
-            if let Some(&Some(z_far)) = far_side.get(k_src)
-                && flying_rng.random::<f64>() < s.flying_pixel_prob
-            {
-                let t: f64 = flying_rng.random();
-                z += t * (f64::from(z_far) - z);
-            }
-            // 4. axial noise.
-            let sigma = axial_sigma_m(s, z);
-            if sigma > 0.0 {
-                let n: f64 = noise_rng.sample(StandardNormal);
-                z += sigma * n;
-            }
-            // 5. disparity quantisation.
-            if let Some(d) = &s.disparity {
+                SourcePixel {
+                    z,
+                    far,
+                    sigma: axial_sigma_m(s, f64::from(z)) as f32,
+                }
+            })
+            .collect();
+        let has_depth: Vec<bool> = source.iter().map(|p| p.z > 0.0).collect();
+        Ok(SensorView {
+            camera: camera.clone(),
+            width: view.width,
+            height: view.height,
+            source,
+            frames: FrameTables::new(camera, &has_depth, w),
+        })
+    }
+
+    /// The camera this view is for.
+    pub fn camera(&self) -> &Camera {
+        &self.camera
+    }
+
+    /// The session's draw: steps 1-6 of the module docs with the sequential
+    /// streams of [`sensor_rng`] keyed by `seed` and the camera; depth per
+    /// pixel (m, row-major, 0 = no measurement) before storage rounding,
+    /// what [`simulate_depth_m`] gives.
+    pub fn session_m(&self, seed: u64) -> Vec<f32> {
+        let camera = &self.camera;
+        let s = &camera.sensor;
+        let (w, h) = (self.width as usize, self.height as usize);
+        let mut jitter_rng = sensor_rng(seed, camera.id, SensorStream::Jitter);
+        let mut flying_rng = sensor_rng(seed, camera.id, SensorStream::Flying);
+        let mut noise_rng = sensor_rng(seed, camera.id, SensorStream::Noise);
+        let mut missing_rng = sensor_rng(seed, camera.id, SensorStream::Missing);
+
+        let mut out = vec![0f32; w * h];
+        for v in 0..h {
+            for u in 0..w {
+                // 1. lateral jitter: the source pixel.
+                let (su, sv) = if s.lateral_jitter_px > 0.0 {
+                    let du: f64 = jitter_rng.sample(StandardNormal);
+                    let dv: f64 = jitter_rng.sample(StandardNormal);
+                    let su = (u as f64 + du * s.lateral_jitter_px).round();
+                    let sv = (v as f64 + dv * s.lateral_jitter_px).round();
+                    (su, sv)
+                } else {
+                    (u as f64, v as f64)
+                };
+                // 6 is drawn for every pixel so the missing pattern ignores the scene.
+                let missing =
+                    s.missing_fraction > 0.0 && missing_rng.random::<f64>() < s.missing_fraction;
+                if su < 0.0 || sv < 0.0 || su >= w as f64 || sv >= h as f64 {
+                    continue;
+                }
+                // 2. (grazing-angle dropout) is in the source pixel's z.
+                let src = self.source[sv as usize * w + su as usize];
+                let mut z = f64::from(src.z);
                 if z <= 0.0 {
                     continue;
                 }
-                let fb = camera.fx * d.baseline;
-                let q = (fb / z * d.subpixel).round() / d.subpixel;
-                if q <= 0.0 {
+                // 3. flying pixels.
+                if src.far > 0.0 && flying_rng.random::<f64>() < s.flying_pixel_prob {
+                    let t: f64 = flying_rng.random();
+                    z += t * (f64::from(src.far) - z);
+                }
+                // 4. axial noise.
+                let sigma = axial_sigma_m(s, z);
+                if sigma > 0.0 {
+                    let n: f64 = noise_rng.sample(StandardNormal);
+                    z += sigma * n;
+                }
+                // 5. disparity quantisation.
+                if let Some(d) = &s.disparity {
+                    if z <= 0.0 {
+                        continue;
+                    }
+                    let fb = camera.fx * d.baseline;
+                    let q = (fb / z * d.subpixel).round() / d.subpixel;
+                    if q <= 0.0 {
+                        continue;
+                    }
+                    z = fb / q;
+                }
+                // 6. random missing.
+                if missing || z.is_nan() || z <= 0.0 {
                     continue;
                 }
-                z = fb / q;
+                out[v * w + u] = z as f32;
             }
-            // 6. random missing.
-            if missing || z.is_nan() || z <= 0.0 {
-                continue;
-            }
-            out[v * w + u] = z as f32;
+        }
+        out
+    }
+
+    /// The stored image of depths `depth_m` (m): `round(z·depth_scale)`, 0
+    /// outside `[depth_min, depth_max]`.
+    fn stored(&self, depth_m: &[f32]) -> DepthImage {
+        DepthImage {
+            width: self.width,
+            height: self.height,
+            data: depth_m
+                .iter()
+                .map(|&z| depth_to_raw(f64::from(z), &self.camera))
+                .collect(),
         }
     }
-    Ok(out)
 }
 
 /// Per pixel of `view`, the far-side depth (m) if the pixel is a depth edge
@@ -335,15 +435,8 @@ pub fn apply_sensor(
     camera: &Camera,
     seed: u64,
 ) -> Result<DepthImage, SynthError> {
-    let depth_m = simulate_depth_m(view, mesh, camera, seed)?;
-    Ok(DepthImage {
-        width: view.width,
-        height: view.height,
-        data: depth_m
-            .iter()
-            .map(|&z| depth_to_raw(f64::from(z), camera))
-            .collect(),
-    })
+    let view = SensorView::new(view, mesh, camera)?;
+    Ok(view.stored(&view.session_m(seed)))
 }
 
 /// Renders `mesh` for every camera of `rig` and applies each camera's sensor
