@@ -1,11 +1,13 @@
-//! `report.html` of the demo replay (issue 9 item 4): written beside the
+//! `report.html` of the demo replay: written beside the
 //! other outputs, self-contained (the preview PNG inlined bit-exact, no URL,
 //! no script), the customer's 15 measurements in it — and, ignored in a
 //! plain `cargo test` and run by .ci/test, opened in headless Chromium
 //! (Debian package `chromium`): the screenshot has the window's size, is not
 //! blank, shows the render's and the legend's colours, the browser logs no
 //! console message (a blocked fetch or a script error would be one), and the
-//! DOM it built has the measurement rows.
+//! DOM it built has the measurement rows — and, the demo being one shot, the
+//! "standing still" check shown as not checked, with its reason and no pass
+//! mark.
 //!
 //! The replay runs once per test binary (about 3 s optimised); both tests
 //! share its output folder.
@@ -30,7 +32,16 @@ fn root() -> PathBuf {
 /// The demo session replayed once (embedded default model) into a folder
 /// under the target's test scratch space; returns the output folder.
 fn demo_outputs() -> &'static Path {
-    static OUT: OnceLock<PathBuf> = OnceLock::new();
+    &demo_replay().0
+}
+
+/// The replay's stdout (the operator's terminal lines).
+fn demo_stdout() -> &'static str {
+    &demo_replay().1
+}
+
+fn demo_replay() -> &'static (PathBuf, String) {
+    static OUT: OnceLock<(PathBuf, String)> = OnceLock::new();
     OUT.get_or_init(|| {
         let base = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("report_html");
         let _ = std::fs::remove_dir_all(&base);
@@ -50,8 +61,67 @@ fn demo_outputs() -> &'static Path {
             String::from_utf8_lossy(&o.stdout),
             String::from_utf8_lossy(&o.stderr)
         );
-        out
+        (out, String::from_utf8_lossy(&o.stdout).into_owned())
     })
+}
+
+/// The reason the gate gives for not checking stillness on one shot.
+const ONE_SHOT: &str = "only one shot";
+
+/// The demo session has one shot: "standing still" cannot be checked, and
+/// the terminal, fit.json and report.html each say so — never a pass.
+#[test]
+fn the_one_shot_demo_says_standing_still_was_not_checked_everywhere() {
+    let out = demo_outputs();
+    // Terminal (not a tty here: no colour).
+    let line = demo_stdout()
+        .lines()
+        .find(|l| l.contains("standing still:"))
+        .unwrap_or_else(|| panic!("no stillness line:\n{}", demo_stdout()));
+    assert!(line.starts_with("  not checked standing still: "), "{line}");
+    assert!(line.contains(ONE_SHOT), "{line}");
+    assert!(
+        demo_stdout().contains("not checked: standing still"),
+        "{}",
+        demo_stdout()
+    );
+    // fit.json.
+    let fit: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+    let still = fit["quality"]["checks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["id"] == "standing_still")
+        .unwrap();
+    assert_eq!(still["verdict"], "not_checked", "{still}");
+    assert!(
+        still["message"].as_str().unwrap().contains(ONE_SHOT),
+        "{still}"
+    );
+    assert_eq!(
+        fit["quality"]["not_checked"],
+        serde_json::json!(["standing_still"])
+    );
+    // report.html as written.
+    let html = report_html();
+    let row = still_row(&html);
+    assert!(row.starts_with("<tr class=\"check not-checked\">"), "{row}");
+    assert!(
+        row.contains("<span class=\"notchecked\">– not checked</span>"),
+        "{row}"
+    );
+    assert!(row.contains(ONE_SHOT) && !row.contains('✔'), "{row}");
+}
+
+/// The `<tr>` … `</tr>` of the "standing still" check in `html`.
+fn still_row(html: &str) -> &str {
+    let at = html
+        .find("<td>standing still</td>")
+        .unwrap_or_else(|| panic!("no standing-still row in {html:.3000}"));
+    let start = html[..at].rfind("<tr").unwrap();
+    let end = at + html[at..].find("</tr>").unwrap() + "</tr>".len();
+    &html[start..end]
 }
 
 fn report_html() -> String {
@@ -252,5 +322,47 @@ fn chromium_renders_the_demo_report_without_console_messages() {
     eprintln!(
         "chromium, both runs: {:.1} s",
         started.elapsed().as_secs_f64()
+    );
+}
+
+/// The page as Chromium built it (the DOM, not the file): the one-shot
+/// demo's "standing still" row is in the not-checked state, grey, with its
+/// reason and no pass mark, and the summary counts it apart.
+#[test]
+#[ignore = "needs headless Chromium (Debian package `chromium`); run by .ci/test"]
+fn chromium_shows_the_one_shot_stillness_as_not_checked() {
+    let page = demo_outputs().join("report.html");
+    let scratch = tempfile::tempdir().unwrap();
+    let (dom, stderr) = run_chromium(
+        &page,
+        &scratch.path().join("profile"),
+        &["--dump-dom".to_string()],
+    );
+    assert!(!stderr.lines().any(|l| l.contains(":CONSOLE")), "{stderr}");
+    let row = still_row(&dom);
+    eprintln!("standing-still row in the DOM: {row}");
+    assert!(row.starts_with("<tr class=\"check not-checked\">"), "{row}");
+    assert!(
+        row.contains("<span class=\"notchecked\">– not checked</span>"),
+        "{row}"
+    );
+    assert!(row.contains(ONE_SHOT), "{row}");
+    assert!(!row.contains("✔") && !row.contains("passed"), "{row}");
+    // Grey: the style the browser applies to the row and its tag.
+    assert!(
+        dom.contains(".notchecked{color:#5f6670"),
+        "not-checked style missing"
+    );
+    assert!(
+        dom.contains("tr.not-checked td{color:#5f6670"),
+        "not-checked row style missing"
+    );
+    // The summary counts the check that did not run apart from the passes.
+    let rows = dom.matches("<tr class=\"check ").count();
+    let passed = dom.matches("<tr class=\"check passed\">").count();
+    assert_eq!(rows, 4, "four checks");
+    assert!(
+        dom.contains(&format!("<p>{passed} of 4 checks passed")) && dom.contains("1 not checked"),
+        "{dom:.4000}"
     );
 }

@@ -127,19 +127,12 @@ fn print_quality(report: &BodyReport) {
     }
 }
 
-/// Prints a quality report for the operator (replay and capture).
+/// Prints a quality report for the operator (replay and capture), in
+/// colour when stdout is a terminal and `NO_COLOR` is not set.
 pub(super) fn print_quality_report(q: &scanbooth::quality::QualityReport) {
-    use scanbooth::quality::Verdict;
-    for c in &q.checks {
-        let tag = match c.verdict {
-            Verdict::Pass => "ok   ",
-            Verdict::Fail => "RETAKE",
-            Verdict::NotChecked => "--   ",
-        };
-        println!("  {tag} {}: {}", c.id.title(), c.message);
-        if let Some(r) = &c.retake {
-            println!("         → {r}");
-        }
+    use std::io::IsTerminal;
+    let color = std::io::stdout().is_terminal() && std::env::var_os("NO_COLOR").is_none();
+    for line in scanbooth::quality::text::terminal_lines(q, color) {
+        println!("{line}");
     }
-    println!("{}", q.verdict_line());
 }

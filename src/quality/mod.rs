@@ -1,6 +1,6 @@
-//! The capture quality gate (issue 9 item 3): after every shot, before the
-//! customer leaves, tell the operator whether to retake, and why, in words
-//! for a booth operator. docs/quality.md is the operator's version of this.
+//! The capture quality gate: after every shot, before the customer leaves,
+//! tell the operator whether to retake, and why, in words for a booth
+//! operator. docs/quality.md is the operator's version of this.
 //!
 //! Inputs: the rig (the recorded calibration), the depth images of the shot
 //! (rig order, `None` for a camera without a usable frame), optionally the
@@ -58,13 +58,17 @@
 //!
 //! A failed check is not an error: [`check_shot`] returns the verdicts, and
 //! errors only when its inputs do not fit together (an image count or size
-//! that differs from the rig, a camera pose that is not rigid).
+//! that differs from the rig, a camera pose that is not rigid). A check that
+//! could not run is [`Verdict::NotChecked`] with its reason as the message,
+//! and is listed in [`QualityReport::not_checked`]: never a pass. [`text`]
+//! writes the verdicts for a terminal.
 
 pub mod arms;
 pub mod blocked;
 pub mod inside;
 pub mod pixels;
 pub mod still;
+pub mod text;
 
 use serde::{Deserialize, Serialize};
 
@@ -257,8 +261,14 @@ pub struct Check {
 pub struct QualityReport {
     /// Every check, in [`CheckId`] order.
     pub checks: Vec<Check>,
-    /// True when no check failed ([`Verdict::NotChecked`] is not a failure).
+    /// True when no check failed: no retake needed. A check that was not
+    /// run is not a failure, and not a pass either: see
+    /// [`QualityReport::not_checked`].
     pub passed: bool,
+    /// The checks that could not run ([`Verdict::NotChecked`]), in order;
+    /// each one's message says why.
+    #[serde(default)]
+    pub not_checked: Vec<CheckId>,
     /// Per-camera figures behind the checks, in rig order.
     pub cameras: Vec<CameraSummary>,
 }
@@ -274,12 +284,29 @@ pub struct CameraSummary {
     pub body_pixels: usize,
     /// Pixels nearer than [`QualityOptions::near_m`].
     pub near_pixels: usize,
-    /// Median |Δdepth| to the other shot over common body pixels (mm), if
-    /// compared.
+    /// Trimmed mean |Δdepth| (smallest 90 %) to the other shot over common
+    /// body pixels (mm), if compared.
     pub still_mean_mm: Option<f64>,
 }
 
 impl QualityReport {
+    /// The report of these checks: `passed` when none failed,
+    /// `not_checked` the ones that did not run.
+    pub fn from_checks(checks: Vec<Check>, cameras: Vec<CameraSummary>) -> QualityReport {
+        let passed = checks.iter().all(|c| c.verdict != Verdict::Fail);
+        let not_checked = checks
+            .iter()
+            .filter(|c| c.verdict == Verdict::NotChecked)
+            .map(|c| c.id)
+            .collect();
+        QualityReport {
+            checks,
+            passed,
+            not_checked,
+            cameras,
+        }
+    }
+
     /// The checks that failed.
     pub fn failures(&self) -> impl Iterator<Item = &Check> {
         self.checks.iter().filter(|c| c.verdict == Verdict::Fail)
@@ -303,20 +330,25 @@ impl QualityReport {
     /// The verdict line: `quality: PASS (…)` or `quality: RETAKE (…)`.
     pub fn verdict_line(&self) -> String {
         let failed: Vec<&str> = self.failures().map(|c| c.id.title()).collect();
-        if self.passed {
-            let skipped: Vec<&str> = self
-                .checks
-                .iter()
-                .filter(|c| c.verdict == Verdict::NotChecked)
-                .map(|c| c.id.title())
-                .collect();
-            if skipped.is_empty() {
-                "quality: PASS (all checks passed)".to_string()
-            } else {
-                format!("quality: PASS (not checked: {})", skipped.join(", "))
-            }
+        let skipped: Vec<&str> = self
+            .checks
+            .iter()
+            .filter(|c| c.verdict == Verdict::NotChecked)
+            .map(|c| c.id.title())
+            .collect();
+        let not_checked = if skipped.is_empty() {
+            String::new()
         } else {
-            format!("quality: RETAKE (failed: {})", failed.join(", "))
+            format!("not checked: {}", skipped.join(", "))
+        };
+        match (self.passed, skipped.is_empty()) {
+            (true, true) => "quality: PASS (all checks passed)".to_string(),
+            (true, false) => format!("quality: PASS ({not_checked})"),
+            (false, true) => format!("quality: RETAKE (failed: {})", failed.join(", ")),
+            (false, false) => format!(
+                "quality: RETAKE (failed: {}; {not_checked})",
+                failed.join(", ")
+            ),
         }
     }
 }
@@ -359,12 +391,7 @@ pub fn check_shot(
                 .map(|(_, m)| 1e3 * m),
         })
         .collect();
-    let passed = checks.iter().all(|c| c.verdict != Verdict::Fail);
-    Ok(QualityReport {
-        checks,
-        passed,
-        cameras,
-    })
+    Ok(QualityReport::from_checks(checks, cameras))
 }
 
 fn views_of(

@@ -1,4 +1,4 @@
-//! The booth's main job end to end (issue 7): a recorded session (or a
+//! The booth's main job end to end: a recorded session (or a
 //! merged cloud from elsewhere) → multi-view merge → model fit → body
 //! measurements → the output folder an operator and a customer use.
 //!
@@ -737,21 +737,25 @@ fn fit_json(
     })
 }
 
-/// The quality gate's verdicts as report.html lists them: a check passes
-/// unless it failed (`not checked` is said in its message); a failed
-/// check's message carries the retake advice.
+/// The quality gate's verdicts as report.html lists them: passed, failed
+/// (the message carries the retake advice) or not checked (the message is
+/// the reason); a check that did not run is never listed as passed.
 fn report_checks(quality: Option<&QualityReport>) -> Vec<crate::report::ReportCheck> {
     use crate::quality::Verdict;
+    use crate::report::{CheckState, ReportCheck};
     quality
         .map(|q| {
             q.checks
                 .iter()
-                .map(|c| crate::report::ReportCheck {
+                .map(|c| ReportCheck {
                     name: c.id.title().to_string(),
-                    passed: c.verdict != Verdict::Fail,
+                    state: match c.verdict {
+                        Verdict::Pass => CheckState::Passed,
+                        Verdict::Fail => CheckState::Failed,
+                        Verdict::NotChecked => CheckState::NotChecked,
+                    },
                     message: match (&c.verdict, &c.retake) {
                         (Verdict::Fail, Some(retake)) => format!("{} — {retake}", c.message),
-                        (Verdict::NotChecked, _) => format!("not checked: {}", c.message),
                         _ => c.message.clone(),
                     },
                 })
@@ -835,4 +839,95 @@ fn write_report(
     let path = out.join(REPORT_FILE);
     write_file(&path, html.as_bytes())?;
     Ok(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::quality::{Check, CheckId, Verdict};
+    use crate::report::CheckState;
+
+    /// A gate report with one check in each state.
+    fn every_state() -> QualityReport {
+        let check = |id, verdict, message: &str, retake: Option<&str>| Check {
+            id,
+            verdict,
+            message: message.into(),
+            retake: retake.map(str::to_string),
+            figures: Vec::new(),
+        };
+        QualityReport::from_checks(
+            vec![
+                check(
+                    CheckId::BodyInView,
+                    Verdict::Pass,
+                    "head and feet seen",
+                    None,
+                ),
+                check(
+                    CheckId::ArmsAway,
+                    Verdict::Fail,
+                    "the left arm touches the torso",
+                    Some("ask the customer to hold the arms away"),
+                ),
+                check(
+                    CheckId::StandingStill,
+                    Verdict::NotChecked,
+                    "only one shot: stillness needs two consecutive shots",
+                    None,
+                ),
+            ],
+            Vec::new(),
+        )
+    }
+
+    #[test]
+    fn fit_json_says_passed_failed_and_not_checked_per_check() {
+        let mut fit_json = json!({});
+        add_capture_notes(&mut fit_json, Some(&every_state()), &[3]);
+        let q = &fit_json["quality"];
+        let verdicts: Vec<&str> = q["checks"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| c["verdict"].as_str().unwrap())
+            .collect();
+        assert_eq!(verdicts, ["pass", "fail", "not_checked"]);
+        assert_eq!(
+            q["checks"][2]["message"],
+            "only one shot: stillness needs two consecutive shots"
+        );
+        assert_eq!(q["checks"][2]["retake"], Value::Null);
+        assert_eq!(q["passed"], false);
+        assert_eq!(q["not_checked"], json!(["standing_still"]));
+        assert_eq!(fit_json["missing_cameras"], json!([3]));
+        // A cloud from elsewhere: no gate, `null`.
+        let mut cloud = json!({});
+        add_capture_notes(&mut cloud, None, &[]);
+        assert_eq!(cloud["quality"], Value::Null);
+    }
+
+    #[test]
+    fn report_html_checks_keep_each_state_and_say_why() {
+        let checks = report_checks(Some(&every_state()));
+        let states: Vec<CheckState> = checks.iter().map(|c| c.state).collect();
+        assert_eq!(
+            states,
+            [
+                CheckState::Passed,
+                CheckState::Failed,
+                CheckState::NotChecked
+            ]
+        );
+        assert_eq!(checks[0].name, "whole body in view");
+        assert_eq!(
+            checks[1].message,
+            "the left arm touches the torso — ask the customer to hold the arms away"
+        );
+        assert_eq!(
+            checks[2].message,
+            "only one shot: stillness needs two consecutive shots"
+        );
+        assert!(report_checks(None).is_empty());
+    }
 }

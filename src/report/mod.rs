@@ -1,5 +1,5 @@
 //! `report.html`: the one page an operator shows and hands to the customer
-//! after a replay or a fit (issue 9 item 4). Self-contained: the images are
+//! after a replay or a fit. Self-contained: the images are
 //! inlined as base64 `data:` URIs, the CSS is inline, there is no script and
 //! no URL to fetch (a Content-Security-Policy of `default-src 'none'` says
 //! so to the browser too).
@@ -39,16 +39,29 @@ use crate::register::MergeReport;
 pub const REPORT_FILE: &str = "report.html";
 
 /// One quality check of the capture (the quality gate's verdicts are
-/// plugged in here): its name, whether it passed, and the message for the
-/// operator (the retake instruction when it failed).
+/// plugged in here): its name, its state, and the message for the operator
+/// (the retake instruction when it failed, the reason when it was not run).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReportCheck {
     /// Short name of the check (`whole body in view`).
     pub name: String,
-    /// Whether the capture passed it.
-    pub passed: bool,
+    /// Passed, failed, or not checked.
+    pub state: CheckState,
     /// What the operator should know or do.
     pub message: String,
+}
+
+/// What the page says of a check: the page marks only a check that ran and
+/// passed as passed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CheckState {
+    /// It ran and passed: a green "✔ passed".
+    Passed,
+    /// It ran and failed: a red "✘ failed", the row highlighted.
+    Failed,
+    /// It could not run (e.g. stillness with one shot): a grey "– not
+    /// checked", its message the reason.
+    NotChecked,
 }
 
 /// The model's identity as the report shows it.

@@ -7,7 +7,7 @@ use std::fmt::Write as _;
 use super::base64::data_uri;
 use super::escape::escape_html as esc;
 use super::legend::{css_gradient, ticks};
-use super::{ReportCheck, ReportInput};
+use super::{CheckState, ReportCheck, ReportInput};
 
 /// The page's style sheet (inline; system fonts only, nothing fetched).
 const STYLE: &str = "\
@@ -28,6 +28,8 @@ dl.meta dd{margin:0}\
 .ok{color:#0a6b2d;font-weight:bold}\
 .fail{color:#b00020;font-weight:bold}\
 tr.failed td{background:#fde7ea}\
+.notchecked{color:#5f6670;font-weight:bold}\
+tr.not-checked td{color:#5f6670;background:#f1f2f4}\
 img.renders{width:100%;height:auto;display:block;border:1px solid #d0d4da}\
 .legend{margin:14px auto 4px;width:600px;max-width:100%}\
 .legend .bar{height:22px;border:1px solid #555}\
@@ -118,23 +120,40 @@ fn warnings(h: &mut String, list: &[String]) {
     h.push_str("</section>\n");
 }
 
+/// The quality checks: a summary line (how many passed, failed, were not
+/// checked) and one row per check, each in its own state.
 fn checks(h: &mut String, list: &[ReportCheck]) {
     h.push_str("<section id=\"checks\">\n<h2>Quality checks</h2>\n");
     if list.is_empty() {
         h.push_str("<p class=\"note\">No quality checks were run for this capture.</p>\n");
     } else {
-        let passed = list.iter().filter(|c| c.passed).count();
-        let _ = writeln!(
-            h,
-            "<p>{passed} of {} checks passed.</p>\n<table>\n\
-             <tr><th>Check</th><th>Result</th><th>Message</th></tr>",
+        let count = |state| list.iter().filter(|c| c.state == state).count();
+        let mut summary = format!(
+            "{} of {} checks passed",
+            count(CheckState::Passed),
             list.len()
         );
+        for (state, what) in [
+            (CheckState::Failed, "failed"),
+            (CheckState::NotChecked, "not checked"),
+        ] {
+            if count(state) > 0 {
+                let _ = write!(summary, ", {} {what}", count(state));
+            }
+        }
+        let _ = writeln!(
+            h,
+            "<p>{summary}.</p>\n<table>\n\
+             <tr><th>Check</th><th>Result</th><th>Message</th></tr>"
+        );
         for c in list {
-            let (class, verdict) = if c.passed {
-                ("passed", "<span class=\"ok\">✔ passed</span>")
-            } else {
-                ("failed", "<span class=\"fail\">✘ failed</span>")
+            let (class, verdict) = match c.state {
+                CheckState::Passed => ("passed", "<span class=\"ok\">✔ passed</span>"),
+                CheckState::Failed => ("failed", "<span class=\"fail\">✘ failed</span>"),
+                CheckState::NotChecked => (
+                    "not-checked",
+                    "<span class=\"notchecked\">– not checked</span>",
+                ),
             };
             let _ = writeln!(
                 h,
@@ -455,25 +474,14 @@ mod tests {
     }
 
     #[test]
-    fn warnings_are_highlighted_and_checks_listed_with_verdicts() {
+    fn warnings_are_highlighted() {
         let html = page("demo", vec![], vec![], None);
         assert!(html.contains("No warnings."));
         assert!(html.contains("No quality checks were run"));
         let html = page(
             "demo",
             vec!["only 60 % of the scan <near> the body".into()],
-            vec![
-                ReportCheck {
-                    name: "whole body in view".into(),
-                    passed: true,
-                    message: "head and feet seen".into(),
-                },
-                ReportCheck {
-                    name: "standing still".into(),
-                    passed: false,
-                    message: "retake: the customer moved".into(),
-                },
-            ],
+            vec![],
             None,
         );
         assert!(html.contains("<div class=\"warnings\">"));
@@ -483,11 +491,64 @@ mod tests {
             )
         );
         assert!(!html.contains("No warnings."));
-        assert!(html.contains("1 of 2 checks passed."));
+    }
+
+    #[test]
+    fn checks_are_listed_passed_failed_or_not_checked_each_in_its_own_state() {
+        let check = |name: &str, state, message: &str| ReportCheck {
+            name: name.into(),
+            state,
+            message: message.into(),
+        };
+        let html = page(
+            "demo",
+            vec![],
+            vec![
+                check(
+                    "whole body in view",
+                    CheckState::Passed,
+                    "head and feet seen",
+                ),
+                check(
+                    "arms away from the body",
+                    CheckState::Failed,
+                    "retake: arms against the body",
+                ),
+                check(
+                    "standing still",
+                    CheckState::NotChecked,
+                    "only one shot: stillness needs two consecutive shots",
+                ),
+            ],
+            None,
+        );
+        assert!(
+            html.contains("<p>1 of 3 checks passed, 1 failed, 1 not checked.</p>"),
+            "{html}"
+        );
         assert!(html.contains(
-            "<tr class=\"check failed\"><td>standing still</td><td><span class=\"fail\">✘ failed</span></td><td>retake: the customer moved</td></tr>"
+            "<tr class=\"check passed\"><td>whole body in view</td><td><span class=\"ok\">✔ passed</span></td><td>head and feet seen</td></tr>"
         ));
-        assert_eq!(html.matches("<tr class=\"check passed\">").count(), 1);
+        assert!(html.contains(
+            "<tr class=\"check failed\"><td>arms away from the body</td><td><span class=\"fail\">✘ failed</span></td><td>retake: arms against the body</td></tr>"
+        ));
+        assert!(html.contains(
+            "<tr class=\"check not-checked\"><td>standing still</td><td><span class=\"notchecked\">– not checked</span></td><td>only one shot: stillness needs two consecutive shots</td></tr>"
+        ));
+        // One pass mark: the check that ran and passed.
+        assert_eq!(html.matches("✔ passed").count(), 1);
+        assert_eq!(html.matches("✘ failed").count(), 1);
+        // Grey: the not-checked row and tag have their own colour.
+        assert!(html.contains(".notchecked{color:#5f6670"));
+        assert!(html.contains("tr.not-checked td{color:#5f6670"));
+        // All passed: no failed or not-checked counts.
+        let all = page(
+            "demo",
+            vec![],
+            vec![check("whole body in view", CheckState::Passed, "seen")],
+            None,
+        );
+        assert!(all.contains("<p>1 of 1 checks passed.</p>"), "{all}");
     }
 
     #[test]
