@@ -315,7 +315,8 @@ fn inspect_depth_png(path: &Path) -> Result<Inspection, InspectError> {
     })
 }
 
-fn camera_summaries(rig: &Rig) -> Vec<CameraSummary> {
+/// One [`CameraSummary`] per camera of `rig`, in rig order.
+pub fn camera_summaries(rig: &Rig) -> Vec<CameraSummary> {
     rig.cameras
         .iter()
         .map(|c| {

@@ -288,3 +288,65 @@ fn synth_population_and_session_write_what_info_reads() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn calib_list_and_show_name_the_built_in_rigs() {
+    let o = run(&["calib", "list", "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let list: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let names: Vec<&str> = list
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "booth6",
+            "booth6-320x240",
+            "booth6-160x120",
+            "ring6",
+            "ring6-320x288",
+            "ring6-160x144"
+        ]
+    );
+    assert_eq!(list[0]["default"], true);
+    assert_eq!(list[1]["default"], false);
+    assert_eq!(
+        (list[2]["width"].as_u64(), list[2]["height"].as_u64()),
+        (Some(160), Some(120))
+    );
+    assert_eq!(list[3]["cameras"], 6);
+
+    // By name: the camera table and the volume; --json is the rig file.
+    let o = run(&["calib", "show", "booth6-160x120"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let text = stdout(&o);
+    assert!(
+        text.starts_with(
+            "booth6-160x120: built-in rig `booth6-160x120`: booth6 at 160×120, 6 cameras"
+        ),
+        "{text}"
+    );
+    assert_eq!(text.matches("160×120").count(), 7, "{text}");
+    assert!(text.contains("booth volume x "), "{text}");
+    let o = run(&["calib", "show", "booth6", "--json"]);
+    let shown = stdout(&o);
+    let committed = std::fs::read_to_string(root().join("calib/booth6.json")).unwrap();
+    assert_eq!(
+        shown.trim_end(),
+        committed.trim_end(),
+        "the built-in booth6 is the committed file"
+    );
+
+    // By path: the file; a name that is neither is an error naming it.
+    let file = root().join("fixtures/calib/two-cameras.json");
+    let o = run(&["calib", "show", file.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(stdout(&o).contains("from the file"), "{}", stdout(&o));
+    assert!(stdout(&o).contains(", 2 cameras"), "{}", stdout(&o));
+    let o = run(&["calib", "show", "booth7"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("booth7"), "{}", stderr(&o));
+}

@@ -1,15 +1,84 @@
+//! `scanbooth calib list [--json]`, `scanbooth calib show RIG [--json]`,
 //! `scanbooth calib check FILE [--json]` and `scanbooth calib refine
 //! SESSION… --rig IN --out OUT [--fixed ID] [--json]`.
 
 use super::{CliError, print_json};
 use scanbooth::ErrorClass;
-use scanbooth::calib::Rig;
-use scanbooth::inspect::{Inspection, inspect_rig};
+use scanbooth::calib::builtin::{BUILTIN_RIGS, DEFAULT_RIG, builtin, resolve_rig};
+use scanbooth::inspect::{Inspection, camera_summaries, inspect_rig};
 use scanbooth::register::rig_refine::{
     RefineOptions, RefineReport, Verdict, refine_from_sessions, write_refined,
 };
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+
+/// Lists the built-in rigs: name, cameras, resolution and what each is.
+pub fn list(json: bool) -> Result<ExitCode, CliError> {
+    if json {
+        let rigs: Vec<serde_json::Value> = BUILTIN_RIGS
+            .iter()
+            .map(|b| {
+                serde_json::json!({
+                    "name": b.name,
+                    "default": b.name == DEFAULT_RIG,
+                    "cameras": b.rig().cameras.len(),
+                    "width": b.width,
+                    "height": b.height,
+                    "summary": b.summary,
+                })
+            })
+            .collect();
+        print_json(&rigs)?;
+        return Ok(ExitCode::SUCCESS);
+    }
+    println!(
+        "built-in rigs (--rig NAME anywhere a rig is asked for; `scanbooth calib show NAME` shows one):"
+    );
+    println!(
+        "  {:<16} {:>7}  {:>10}  what",
+        "name", "cameras", "resolution"
+    );
+    for b in &BUILTIN_RIGS {
+        println!(
+            "  {:<16} {:>7}  {:>10}  {}",
+            b.name,
+            b.rig().cameras.len(),
+            format!("{}×{}", b.width, b.height),
+            b.summary
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Shows a rig (a built-in name or a rig file): the camera table and the
+/// booth volume, or with `json` the rig as a rig file.
+pub fn show(spec: &Path, json: bool) -> Result<ExitCode, CliError> {
+    let rig = resolve_rig(spec)?;
+    if json {
+        let text = rig.to_json_pretty()?;
+        print!("{text}");
+        return Ok(ExitCode::SUCCESS);
+    }
+    let what = match spec.to_str().and_then(builtin) {
+        Some(b) => format!("built-in rig `{}`: {}", b.name, b.summary),
+        None => format!("rig `{}` from the file {}", rig.name, spec.display()),
+    };
+    println!("{}: {what}, {} cameras", spec.display(), rig.cameras.len());
+    let (lo, hi) = (rig.volume.min, rig.volume.max);
+    println!(
+        "booth volume x {:.0} … {:.0} mm, y {:.0} … {:.0} mm, z {:.0} … {:.0} mm; floor at y = {:.0} mm (± {:.0} mm)",
+        lo[0] * 1e3,
+        hi[0] * 1e3,
+        lo[1] * 1e3,
+        hi[1] * 1e3,
+        lo[2] * 1e3,
+        hi[2] * 1e3,
+        rig.floor.height * 1e3,
+        rig.floor.tolerance * 1e3
+    );
+    super::info::print_camera_table(&camera_summaries(&rig));
+    Ok(ExitCode::SUCCESS)
+}
 
 /// Validates a rig file; exit 0 when valid, 2 with every problem listed otherwise.
 pub fn check(file: &Path, json: bool) -> Result<ExitCode, CliError> {
@@ -63,7 +132,7 @@ pub fn refine(
             class: ErrorClass::BadInput,
         });
     }
-    let rig = Rig::load(rig_file)?;
+    let rig = resolve_rig(rig_file)?;
     eprintln!(
         "calib refine: {} session(s), rig {} ({} cameras) …",
         sessions.len(),

@@ -6,6 +6,7 @@ use super::{CliError, print_json};
 use scanbooth::ErrorClass;
 use scanbooth::acquire::{DropFrames, Fault, FrameSource, SimOptions, SimulatedRig};
 use scanbooth::calib::Rig;
+use scanbooth::calib::builtin::resolve_rig;
 use scanbooth::geom::TriMesh;
 use scanbooth::io::ply::read_ply;
 use scanbooth::io::session::{OUTPUTS_DIR, SessionStatus};
@@ -117,7 +118,7 @@ pub fn run(args: CaptureArgs<'_>) -> Result<ExitCode, CliError> {
         .iter()
         .map(|f| parse_fault(f))
         .collect::<Result<_, _>>()?;
-    let rig = Rig::load(args.rig)?;
+    let rig = resolve_rig(args.rig)?;
     let seed = match args.source {
         CaptureSource::SimulateSeed { seed, .. } => seed,
         _ => 0,

@@ -129,28 +129,7 @@ fn print_text(report: &Inspection) {
                 path.display(),
                 cameras.len()
             );
-            println!(
-                "  {:>3}  {:<14} {:>9}  {:>13}  {:>6}  {:>26}  {:>20}",
-                "id", "serial", "size", "fx, fy (px)", "scale", "position (mm)", "looking towards"
-            );
-            for c in cameras {
-                let pos = c.position.map_or("not rigid".into(), |p| {
-                    format!("{:.0}, {:.0}, {:.0}", p[0] * 1e3, p[1] * 1e3, p[2] * 1e3)
-                });
-                let dir = c.view_direction.map_or("-".into(), |d| {
-                    format!("{:+.2}, {:+.2}, {:+.2}", d[0], d[1], d[2])
-                });
-                println!(
-                    "  {:>3}  {:<14} {:>9}  {:>13}  {:>6}  {:>26}  {:>20}",
-                    c.id,
-                    c.serial,
-                    format!("{}×{}", c.resolution.0, c.resolution.1),
-                    format!("{:.1}, {:.1}", c.focal.0, c.focal.1),
-                    c.depth_scale,
-                    pos,
-                    dir
-                );
-            }
+            print_camera_table(cameras);
             print_problems(problems);
         }
         Inspection::Session {
@@ -204,5 +183,32 @@ fn print_text(report: &Inspection) {
             }
             println!("metadata    {}", metadata_keys.join(", "));
         }
+    }
+}
+
+/// A rig's cameras, one row each: id, serial, size, focal lengths, depth
+/// scale, position (mm) and viewing direction in the world.
+pub(super) fn print_camera_table(cameras: &[scanbooth::inspect::CameraSummary]) {
+    println!(
+        "  {:>3}  {:<14} {:>9}  {:>13}  {:>6}  {:>26}  {:>20}",
+        "id", "serial", "size", "fx, fy (px)", "scale", "position (mm)", "looking towards"
+    );
+    for c in cameras {
+        let pos = c.position.map_or("not rigid".into(), |p| {
+            format!("{:.0}, {:.0}, {:.0}", p[0] * 1e3, p[1] * 1e3, p[2] * 1e3)
+        });
+        let dir = c.view_direction.map_or("-".into(), |d| {
+            format!("{:+.2}, {:+.2}, {:+.2}", d[0], d[1], d[2])
+        });
+        println!(
+            "  {:>3}  {:<14} {:>9}  {:>13}  {:>6}  {:>26}  {:>20}",
+            c.id,
+            c.serial,
+            format!("{}×{}", c.resolution.0, c.resolution.1),
+            format!("{:.1}, {:.1}", c.focal.0, c.focal.1),
+            c.depth_scale,
+            pos,
+            dir
+        );
     }
 }

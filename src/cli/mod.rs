@@ -3,6 +3,7 @@
 
 use clap::{Parser, Subcommand};
 use scanbooth::ErrorClass;
+use scanbooth::calib::builtin::DEFAULT_RIG;
 use scanbooth::error::Classify;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -42,8 +43,8 @@ enum Command {
     /// SESSION/outputs/ (as `replay`). Simulated rig with --simulate BODY.ply
     /// or --seed S.
     Capture {
-        /// Rig file.
-        #[arg(long, default_value = "calib/booth6.json")]
+        /// The rig: a built-in rig's name (`scanbooth calib list`) or a rig file.
+        #[arg(long, default_value = DEFAULT_RIG)]
         rig: PathBuf,
         /// Output session folder (created owner-only; must not exist or be empty).
         #[arg(long)]
@@ -289,8 +290,8 @@ enum SynthCommand {
     },
     /// Record a synthetic session: a body seen by every camera of a rig, with sensor noise.
     Session {
-        /// Rig file.
-        #[arg(long, default_value = "calib/booth6.json")]
+        /// The rig: a built-in rig's name (`scanbooth calib list`) or a rig file.
+        #[arg(long, default_value = DEFAULT_RIG)]
         rig: PathBuf,
         /// A body mesh (PLY, booth world, metres) instead of a generated person.
         #[arg(long, conflicts_with = "person")]
@@ -335,8 +336,9 @@ enum RigCommand {
     /// per camera and what to do (docs/rig-check.md). Exit 0 when no camera
     /// fails (warnings included), 1 when one does.
     Check {
-        /// Rig file (default: the rig recorded in --session; for live
-        /// cameras calib/booth6.json).
+        /// The rig: a built-in rig's name (`scanbooth calib list`) or a rig
+        /// file (default: the rig recorded in --session; for live cameras
+        /// booth6).
         #[arg(long)]
         rig: Option<PathBuf>,
         /// A recording of the empty booth (`scanbooth capture` or `synth
@@ -357,6 +359,23 @@ enum RigCommand {
 
 #[derive(Debug, Subcommand)]
 enum CalibCommand {
+    /// List the built-in rigs: every --rig takes one of these names (or a
+    /// rig file).
+    List {
+        /// Machine-readable JSON on stdout instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Show a rig: its cameras (id, size, focal lengths, depth scale, where
+    /// each stands and looks) and booth volume.
+    Show {
+        /// A built-in rig's name (`calib list`) or a rig file.
+        rig: PathBuf,
+        /// Print the rig as a rig file (JSON) instead: a starting point for
+        /// the booth's own calibration.
+        #[arg(long)]
+        json: bool,
+    },
     /// Validate a rig file: every problem, naming camera and field.
     Check {
         /// The rig file (JSON).
@@ -372,7 +391,7 @@ enum CalibCommand {
         /// Session folders (recorded with the same cameras as --rig).
         #[arg(required = true)]
         sessions: Vec<PathBuf>,
-        /// The rig file to refine.
+        /// The rig to refine: a built-in rig's name or a rig file.
         #[arg(long)]
         rig: PathBuf,
         /// The refined rig file to write.
@@ -422,6 +441,12 @@ pub fn parse() -> Result<Cli, clap::Error> {
 pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
     match cli.command {
         Command::Info { path, json } => info::run(&path, json),
+        Command::Calib {
+            command: CalibCommand::List { json },
+        } => calib::list(json),
+        Command::Calib {
+            command: CalibCommand::Show { rig, json },
+        } => calib::show(&rig, json),
         Command::Calib {
             command: CalibCommand::Check { file, json },
         } => calib::check(&file, json),

@@ -5,12 +5,13 @@
 use super::{CliError, print_json};
 use scanbooth::acquire::{FrameSource, Pacing, ReplaySource};
 use scanbooth::calib::Rig;
+use scanbooth::calib::builtin::resolve_rig;
 use scanbooth::health::{RigCheckOptions, Verdict, check_rig};
 use std::path::Path;
 use std::process::ExitCode;
 
-/// Runs the check. The rig is `--rig`, else the one recorded in the
-/// session (live cameras: `calib/booth6.json`). Exit 0 when no camera
+/// Runs the check. The rig is `--rig` (a built-in name or a rig file), else
+/// the one recorded in the session (live cameras: the built-in `booth6`). Exit 0 when no camera
 /// fails, 1 when one does; a bad rig or session is an error (exit 2).
 pub fn check(
     rig: Option<&Path>,
@@ -28,7 +29,7 @@ pub fn check(
         Some(dir) => {
             let replay = ReplaySource::open(dir, Pacing::AsFastAsPossible)?;
             let rig = match rig {
-                Some(path) => Rig::load(path)?,
+                Some(spec) => resolve_rig(spec)?,
                 None => replay.session().manifest().rig.clone(),
             };
             (rig, Box::new(replay))
@@ -61,7 +62,8 @@ fn live(_rig: Option<&Path>) -> Result<(Rig, Box<dyn FrameSource>), CliError> {
 
 #[cfg(feature = "live")]
 fn live(rig: Option<&Path>) -> Result<(Rig, Box<dyn FrameSource>), CliError> {
-    let rig = Rig::load(rig.unwrap_or(Path::new("calib/booth6.json")))?;
+    use scanbooth::calib::builtin::DEFAULT_RIG;
+    let rig = resolve_rig(rig.unwrap_or(Path::new(DEFAULT_RIG)))?;
     let source = live_cameras::LiveCameras::new(&rig)?;
     Ok((rig, Box::new(source)))
 }

@@ -6,7 +6,7 @@ use rayon::prelude::*;
 use scanbooth::ErrorClass;
 use scanbooth::body::assets::Assets;
 use scanbooth::body::population::PopulationOptions;
-use scanbooth::calib::Rig;
+use scanbooth::calib::builtin::resolve_rig;
 use scanbooth::geom::TriMesh;
 use scanbooth::io::atomic::{create_private_dir, write_atomic};
 use scanbooth::io::ply::{PlyEncoding, encode_mesh_ply, read_ply};
@@ -107,7 +107,7 @@ pub fn session(
     exact: bool,
     out: &Path,
 ) -> Result<ExitCode, CliError> {
-    let rig = Rig::load(rig)?;
+    let rig = resolve_rig(rig)?;
     let (mesh, truth): (TriMesh, Option<serde_json::Value>) = match body {
         Some(path) => (read_ply(path)?.into_mesh(), None),
         None => {
@@ -156,7 +156,7 @@ pub fn empty_session(
     out: &Path,
 ) -> Result<ExitCode, CliError> {
     let brk = break_spec.map(scanbooth::health::parse_break).transpose()?;
-    let rig = Rig::load(rig)?;
+    let rig = resolve_rig(rig)?;
     if let Some(brk) = &brk {
         // Names a camera that is not in the rig before anything is written.
         scanbooth::health::break_rig(&rig, brk)?;
