@@ -45,8 +45,21 @@ fn help_lists_only_working_commands() {
     assert_eq!(
         commands,
         [
-            "info", "capture", "merge", "replay", "fit", "session", "rig", "register", "calib",
-            "synth", "eval", "model", "help"
+            "info",
+            "capture",
+            "merge",
+            "replay",
+            "fit",
+            "session",
+            "rig",
+            "register",
+            "calib",
+            "synth",
+            "eval",
+            "model",
+            "completions",
+            "man",
+            "help"
         ],
         "{text}"
     );
@@ -349,4 +362,56 @@ fn calib_list_and_show_name_the_built_in_rigs() {
     let o = run(&["calib", "show", "booth7"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("booth7"), "{}", stderr(&o));
+}
+
+#[test]
+fn completions_for_bash_zsh_and_fish_name_every_command() {
+    for shell in ["bash", "zsh", "fish"] {
+        let o = run(&["completions", shell]);
+        assert_eq!(o.status.code(), Some(0), "{shell}: {}", stderr(&o));
+        let script = stdout(&o);
+        for word in ["capture", "replay", "calib", "completions", "rig"] {
+            assert!(script.contains(word), "{shell} script lacks {word}");
+        }
+        let opener = match shell {
+            "bash" => "_scanbooth()",
+            "zsh" => "#compdef scanbooth",
+            _ => "complete -c scanbooth",
+        };
+        assert!(script.contains(opener), "{shell}: {:.300}", script);
+    }
+    let o = run(&["completions", "tcsh"]);
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn man_prints_the_page_and_writes_one_per_command() {
+    let o = run(&["man"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let page = stdout(&o);
+    assert!(page.contains(".TH scanbooth 1"), "{page:.300}");
+    assert!(page.contains("scanbooth\\-capture"), "{page:.3000}");
+    let dir = temp_dir("man");
+    let o = run(&["man", "--out", dir.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    for name in [
+        "scanbooth.1",
+        "scanbooth-capture.1",
+        "scanbooth-calib-list.1",
+        "scanbooth-man.1",
+    ] {
+        let text =
+            std::fs::read_to_string(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(text.starts_with(".ie \\n(.g .ds Aq"), "{name}: {text:.200}");
+    }
+    let capture = std::fs::read_to_string(dir.join("scanbooth-capture.1")).unwrap();
+    assert!(capture.contains("\\-\\-rig"), "{capture:.2000}");
+    assert!(
+        capture.contains("booth6"),
+        "the default rig is a name: {capture:.2000}"
+    );
+    assert!(!capture.contains("calib/booth6.json"));
+    let o = run(&["man", "--out", dir.join("no-such").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    std::fs::remove_dir_all(&dir).unwrap();
 }

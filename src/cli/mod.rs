@@ -11,6 +11,7 @@ use std::process::ExitCode;
 mod calib;
 mod capture;
 mod eval;
+mod generate;
 mod info;
 mod merge;
 mod model;
@@ -211,6 +212,20 @@ enum Command {
     Model {
         #[command(subcommand)]
         command: ModelCommand,
+    },
+    /// Print the shell completion script (e.g. `scanbooth completions bash
+    /// > ~/.local/share/bash-completion/completions/scanbooth`).
+    Completions {
+        /// The shell.
+        #[arg(value_enum)]
+        shell: clap_complete::Shell,
+    },
+    /// Print the manual page scanbooth(1); with --out, write it and one
+    /// page per command into a folder (e.g. ~/.local/share/man/man1).
+    Man {
+        /// Folder to write scanbooth.1, scanbooth-capture.1, … into.
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
 }
 
@@ -564,6 +579,8 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
             json,
         } => replay::fit(&cloud, &out, &model, refine, json),
         Command::Eval { command } => eval::run(command),
+        Command::Completions { shell } => generate::completions(shell),
+        Command::Man { out } => generate::man(out.as_deref()),
         Command::Synth { command } => match command {
             SynthCommand::Population {
                 count,
