@@ -50,6 +50,7 @@
 //! perturbed one, so calibration error shows up downstream as misaligned
 //! views, as it does in a real booth.
 
+use super::analytic::AnalyticView;
 use super::frames::FrameTables;
 use super::raster::{
     NO_TRIANGLE, RenderedView, SynthError, check_intrinsics, depth_to_raw, render_depth,
@@ -250,18 +251,79 @@ impl SensorView {
                 source,
             })?
             .inverse();
+        let normal_at = |k: usize| {
+            mesh.triangles.get(view.triangle[k] as usize).map(|tri| {
+                let [a, b, c] = tri.map(|i| mesh.positions[i as usize].as_dvec3());
+                world_to_camera.rotation * (b - a).cross(c - a)
+            })
+        };
+        Ok(SensorView::prepare(
+            &view.depth_m,
+            view.width,
+            view.height,
+            camera,
+            normal_at,
+        ))
+    }
+
+    /// Checks an exact analytic view
+    /// ([`crate::synth::analytic::render_view`]) against `camera` (size,
+    /// intrinsics, sensor parameters) and prepares it: the same steps, the
+    /// grazing angle taken from the exact surface normal of the shape seen.
+    /// `view` must have been rendered for `camera`.
+    pub fn from_analytic(view: &AnalyticView, camera: &Camera) -> Result<SensorView, SynthError> {
+        check_intrinsics(camera)?;
+        check_sensor(camera)?;
+        let n = view.width as usize * view.height as usize;
+        if (view.width, view.height) != (camera.width, camera.height)
+            || view.depth_m.len() != n
+            || view.normal_camera.len() != n
+        {
+            return Err(SynthError::ViewSize {
+                camera: camera.id,
+                view_width: view.width,
+                view_height: view.height,
+                camera_width: camera.width,
+                camera_height: camera.height,
+            });
+        }
+        let normal_at = |k: usize| {
+            let [x, y, z] = view.normal_camera[k];
+            let n = DVec3::new(f64::from(x), f64::from(y), f64::from(z));
+            (n != DVec3::ZERO).then_some(n)
+        };
+        Ok(SensorView::prepare(
+            &view.depth_m,
+            view.width,
+            view.height,
+            camera,
+            normal_at,
+        ))
+    }
+
+    /// The scene-dependent parts of steps 2 and 3 for an ideal depth image
+    /// (`depth_m`, row-major, 0 = nothing) whose surface normal at a pixel
+    /// is `normal_at(pixel)` (camera frame, any length; `None`: no grazing
+    /// dropout there). The caller has checked sizes, intrinsics and sensor.
+    fn prepare(
+        depth_m: &[f32],
+        width: u32,
+        height: u32,
+        camera: &Camera,
+        normal_at: impl Fn(usize) -> Option<DVec3>,
+    ) -> SensorView {
         let s = &camera.sensor;
-        let w = view.width as usize;
+        let w = width as usize;
         let far_side = if s.flying_pixel_prob > 0.0 {
-            flying_far_side(view, camera.depth_max)
+            flying_far_side(depth_m, width, height, camera.depth_max)
         } else {
             Vec::new()
         };
         let cos_limit =
             (s.grazing_dropout_deg > 0.0).then(|| s.grazing_dropout_deg.to_radians().cos());
-        let source: Vec<SourcePixel> = (0..view.depth_m.len())
+        let source: Vec<SourcePixel> = (0..depth_m.len())
             .map(|k| {
-                let z = view.depth_m[k];
+                let z = depth_m[k];
                 let far = far_side.get(k).copied().flatten().unwrap_or(0.0);
                 let dropped = SourcePixel {
                     z: 0.0,
@@ -271,11 +333,10 @@ impl SensorView {
                 if z <= 0.0 {
                     return dropped;
                 }
+                // 2. grazing-angle dropout, at the source pixel's own ray.
                 if let Some(cos_limit) = cos_limit
-                    && let Some(tri) = mesh.triangles.get(view.triangle[k] as usize)
+                    && let Some(n_cam) = normal_at(k)
                 {
-                    let [a, b, c] = tri.map(|i| mesh.positions[i as usize].as_dvec3());
-                    let n_cam = world_to_camera.rotation * (b - a).cross(c - a);
                     let (su, sv) = ((k % w) as f64, (k / w) as f64);
                     let ray = DVec3::new(
                         (su - camera.cx) / camera.fx,
@@ -295,13 +356,13 @@ impl SensorView {
             })
             .collect();
         let has_depth: Vec<bool> = source.iter().map(|p| p.z > 0.0).collect();
-        Ok(SensorView {
+        SensorView {
             camera: camera.clone(),
-            width: view.width,
-            height: view.height,
+            width,
+            height,
             source,
             frames: FrameTables::new(camera, &has_depth, w),
-        })
+        }
     }
 
     /// The camera this view is for.
@@ -394,15 +455,15 @@ impl SensorView {
     }
 }
 
-/// Per pixel of `view`, the far-side depth (m) if the pixel is a depth edge
+/// Per pixel of `depth_m`, the far-side depth (m) if the pixel is a depth edge
 /// (module docs, step 3), else `None`; empty neighbours count as
 /// `depth_max`.
-fn flying_far_side(view: &RenderedView, depth_max: f64) -> Vec<Option<f32>> {
-    let (w, h) = (view.width as usize, view.height as usize);
+fn flying_far_side(depth_m: &[f32], width: u32, height: u32, depth_max: f64) -> Vec<Option<f32>> {
+    let (w, h) = (width as usize, height as usize);
     let mut out = vec![None; w * h];
     for v in 0..h {
         for u in 0..w {
-            let z = f64::from(view.depth_m[v * w + u]);
+            let z = f64::from(depth_m[v * w + u]);
             if z <= 0.0 {
                 continue;
             }
@@ -414,7 +475,7 @@ fn flying_far_side(view: &RenderedView, depth_max: f64) -> Vec<Option<f32>> {
                 (v + 1 < h).then(|| (v + 1) * w + u),
             ];
             for k in neighbours.into_iter().flatten() {
-                let zn = f64::from(view.depth_m[k]);
+                let zn = f64::from(depth_m[k]);
                 let zn = if zn > 0.0 { zn } else { depth_max };
                 let jump = (zn - z).abs();
                 if jump > FLYING_EDGE_RELATIVE * z && best.is_none_or(|(j, _)| jump > j) {
@@ -425,6 +486,30 @@ fn flying_far_side(view: &RenderedView, depth_max: f64) -> Vec<Option<f32>> {
         }
     }
     out
+}
+
+/// [`simulate_depth_m`] for an exact analytic view
+/// ([`crate::synth::analytic::render_view`]): the same steps 1-6, the
+/// grazing angle taken from the exact surface normal of the shape seen.
+/// `view` must have been rendered for `camera`. The same as
+/// [`SensorView::from_analytic`] then [`SensorView::session_m`].
+pub fn simulate_analytic_depth_m(
+    view: &AnalyticView,
+    camera: &Camera,
+    seed: u64,
+) -> Result<Vec<f32>, SynthError> {
+    Ok(SensorView::from_analytic(view, camera)?.session_m(seed))
+}
+
+/// [`simulate_analytic_depth_m`] stored as the camera stores it
+/// (`round(z·depth_scale)`, 0 outside `[depth_min, depth_max]`).
+pub fn apply_sensor_analytic(
+    view: &AnalyticView,
+    camera: &Camera,
+    seed: u64,
+) -> Result<DepthImage, SynthError> {
+    let view = SensorView::from_analytic(view, camera)?;
+    Ok(view.stored(&view.session_m(seed)))
 }
 
 /// The depth image the camera stores: [`simulate_depth_m`] then
