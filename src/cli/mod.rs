@@ -3,6 +3,7 @@
 
 use clap::{Parser, Subcommand};
 use scanbooth::ErrorClass;
+use scanbooth::calib::builtin::DEFAULT_RIG;
 use scanbooth::error::Classify;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -10,6 +11,7 @@ use std::process::ExitCode;
 mod calib;
 mod capture;
 mod eval;
+mod generate;
 mod info;
 mod merge;
 mod model;
@@ -44,8 +46,8 @@ enum Command {
     /// or --seed S. With --target ball: the calibration ball, shot by shot,
     /// telling the operator where to hold it (then `calib target`).
     Capture {
-        /// Rig file.
-        #[arg(long, default_value = "calib/booth6.json")]
+        /// The rig: a built-in rig's name (`scanbooth calib list`) or a rig file.
+        #[arg(long, default_value = DEFAULT_RIG)]
         rig: PathBuf,
         /// Record the calibration target instead of a customer: the ball
         /// (the rig's `target`, default 0.20 m), at planned positions,
@@ -220,6 +222,20 @@ enum Command {
         #[command(subcommand)]
         command: ModelCommand,
     },
+    /// Print the shell completion script (e.g. `scanbooth completions bash
+    /// > ~/.local/share/bash-completion/completions/scanbooth`).
+    Completions {
+        /// The shell.
+        #[arg(value_enum)]
+        shell: clap_complete::Shell,
+    },
+    /// Print the manual page scanbooth(1); with --out, write it and one
+    /// page per command into a folder (e.g. ~/.local/share/man/man1).
+    Man {
+        /// Folder to write scanbooth.1, scanbooth-capture.1, … into.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
 }
 
 #[derive(Debug, Subcommand)]
@@ -335,8 +351,8 @@ enum SynthCommand {
     },
     /// Record a synthetic session: a body seen by every camera of a rig, with sensor noise.
     Session {
-        /// Rig file.
-        #[arg(long, default_value = "calib/booth6.json")]
+        /// The rig: a built-in rig's name (`scanbooth calib list`) or a rig file.
+        #[arg(long, default_value = DEFAULT_RIG)]
         rig: PathBuf,
         /// A body mesh (PLY, booth world, metres) instead of a generated person.
         #[arg(long, conflicts_with = "person")]
@@ -381,8 +397,9 @@ enum RigCommand {
     /// per camera and what to do (docs/rig-check.md). Exit 0 when no camera
     /// fails (warnings included), 1 when one does.
     Check {
-        /// Rig file (default: the rig recorded in --session; for live
-        /// cameras calib/booth6.json).
+        /// The rig: a built-in rig's name (`scanbooth calib list`) or a rig
+        /// file (default: the rig recorded in --session; for live cameras
+        /// booth6).
         #[arg(long)]
         rig: Option<PathBuf>,
         /// A recording of the empty booth (`scanbooth capture` or `synth
@@ -403,6 +420,23 @@ enum RigCommand {
 
 #[derive(Debug, Subcommand)]
 enum CalibCommand {
+    /// List the built-in rigs: every --rig takes one of these names (or a
+    /// rig file).
+    List {
+        /// Machine-readable JSON on stdout instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Show a rig: its cameras (id, size, focal lengths, depth scale, where
+    /// each stands and looks) and booth volume.
+    Show {
+        /// A built-in rig's name (`calib list`) or a rig file.
+        rig: PathBuf,
+        /// Print the rig as a rig file (JSON) instead: a starting point for
+        /// the booth's own calibration.
+        #[arg(long)]
+        json: bool,
+    },
     /// Validate a rig file: every problem, naming camera and field.
     Check {
         /// The rig file (JSON).
@@ -418,7 +452,7 @@ enum CalibCommand {
         /// Session folders (recorded with the same cameras as --rig).
         #[arg(required = true)]
         sessions: Vec<PathBuf>,
-        /// The rig file to refine.
+        /// The rig to refine: a built-in rig's name or a rig file.
         #[arg(long)]
         rig: PathBuf,
         /// The refined rig file to write.
@@ -491,6 +525,12 @@ pub fn parse() -> Result<Cli, clap::Error> {
 pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
     match cli.command {
         Command::Info { path, json } => info::run(&path, json),
+        Command::Calib {
+            command: CalibCommand::List { json },
+        } => calib::list(json),
+        Command::Calib {
+            command: CalibCommand::Show { rig, json },
+        } => calib::show(&rig, json),
         Command::Calib {
             command: CalibCommand::Check { file, json },
         } => calib::check(&file, json),
@@ -629,6 +669,8 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
             json,
         } => replay::fit(&cloud, &out, &model, refine, json),
         Command::Eval { command } => eval::run(command),
+        Command::Completions { shell } => generate::completions(shell),
+        Command::Man { out } => generate::man(out.as_deref()),
         Command::Synth { command } => match command {
             SynthCommand::Target {
                 rig,
