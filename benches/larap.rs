@@ -1,4 +1,4 @@
-//! LARAP benchmarks (issue 5): one whole registration of the 13,380-vertex
+//! LARAP benchmarks: one whole registration of the 13,380-vertex
 //! template to a 200k-point noisy surface sample of another person, and the
 //! parts of one outer iteration (nearest neighbours, numeric factorisation,
 //! local step, global step), and the articulated initialisation.

@@ -1,4 +1,4 @@
-//! Whole-process benchmark (issue 7, "Speed"): `replay_session` of the demo
+//! Whole-process benchmark (docs/replay.md, "Speed"): `replay_session` of the demo
 //! session (640×480, six cameras) from its PNGs to every output written
 //! (merge, fit, measurements, PLY/OBJ/GLB, preview, fit.json, report.html)
 //! on the embedded default model with the default options, into a fresh

@@ -1,4 +1,4 @@
-//! SCAPE baseline benchmarks (issue 6 part 3): encode + decode of one full
+//! SCAPE baseline benchmarks: encode + decode of one full
 //! body (13,380 vertices, LBS-posed with the cmu_mb rig), each alone, and the
 //! one-off precomputation (edge frames, symbolic + numeric Cholesky).
 //!

@@ -1,4 +1,4 @@
-//! Synthetic data benchmarks (issue: body/synth): generating 100 posed
+//! Synthetic data benchmarks (body and synth): generating 100 posed
 //! adults of the population (shape, height solve, 163-bone DQS pose), and
 //! rendering six 640×480 depth views of one body in the default booth, with
 //! and without the sensor model, and one camera's fresh noise draw per

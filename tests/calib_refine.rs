@@ -1,4 +1,4 @@
-//! `scanbooth calib refine` (issue 9, item 2): a rig whose camera 2 is
+//! `scanbooth calib refine`: a rig whose camera 2 is
 //! rotated by 5° about an axis through its centre and shifted by 3 cm,
 //! refined from synthetic 320×240 booth sessions (Kinect-v1 sensor model)
 //! recorded through the TRUE rig; weak evidence refused; sessions of other

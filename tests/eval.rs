@@ -1,4 +1,4 @@
-//! The paper's evaluation (`scanbooth::eval`, issue 6 item 6) on a small
+//! The paper's evaluation (`scanbooth::eval`) on a small
 //! synthetic population: 36 people of population seed 3 in the relaxed
 //! standing pose (`PoseVariation::default()`, posed by the 163-bone rig with
 //! DQS), 3 folds of 12, so every fold's PCA has 23 components and the
@@ -147,7 +147,7 @@ fn clustering_report() -> &'static ClusteringReport {
     })
 }
 
-/// The issue's ordering. Measured here (36 people, M = 10): local 1.86,
+/// The expected ordering (the paper's). Measured here (36 people, M = 10): local 1.86,
 /// global 2.55, SCAPE 11.4, vertex 18.1, SCAPE polar 22.7 mm — the skeletal
 /// encodings beat all; our SCAPE (part-relative gradients) beats the vertex
 /// model at M = 10 and the vertex model overtakes it from M = 14; at the
@@ -186,7 +186,7 @@ fn skeletal_encodings_generalize_best_and_vertex_overtakes_scape() {
         assert!(c.errors_mm[9] < c.mean_only_mm, "{:?}", c.encoding);
     }
     // The paper's SCAPE (polar stretch only) is behind the vertex model at
-    // M = 10 and at 23: the issue's ordering skeletal < vertex < SCAPE.
+    // M = 10 and at 23: the expected ordering skeletal < vertex < SCAPE.
     let polar = |m| r.error_at_labelled("scape-polar", m).unwrap();
     assert!(
         at(Vertex, 10) < polar(10) && at(Vertex, 23) < polar(23),

@@ -1,5 +1,5 @@
 //! 200 randomised captures through the threaded pipeline with injected
-//! faults (issue 8, item 4): camera disconnects, stalls, corrupt frames and
+//! faults: camera disconnects, stalls, corrupt frames and
 //! panicking drivers; a slow disk and a write that fails; a merge stage
 //! that errors; an operator stop. For every run: it ends (bounded, no hang),
 //! every frame acknowledged as persisted reads back bit-exact, every frame

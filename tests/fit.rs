@@ -1,4 +1,4 @@
-//! Model-based fitting (issue 7 item 1, paper §4.2): Jacobians against
+//! Model-based fitting (paper §4.2): Jacobians against
 //! finite differences, fits to bodies not in the model's training set
 //! (a dense noisy cloud, the committed demo session, the same cloud turned
 //! back to front, one person in two poses), and bad input.
@@ -374,7 +374,7 @@ fn every_jacobian_block_matches_central_differences() {
 /// Guards, not bars (measured values with margin; `docs/fit.md`): mean and
 /// 95th percentile per-vertex error (mm) of the fitted scan-pose mesh
 /// against the ground truth, for the dense noisy cloud of a held-out body
-/// (measured 2.49 / 7.63 mm, session 6).
+/// (measured 2.49 / 7.63 mm, 2026-12-14, commit fea5bb6).
 const GUARD_DENSE_MEAN_MM: f64 = 3.5;
 const GUARD_DENSE_P95_MM: f64 = 10.0;
 
@@ -465,9 +465,9 @@ fn one_person_in_two_poses_gives_the_same_canonical_body() {
     assert!(mean < GUARD_TWO_POSES_MM, "mean {mean:.2} mm");
 }
 
-/// The issue's bar for the 640×480 demo session: mean < 6 mm, p95 < 15 mm
+/// The fit accuracy bar for the 640×480 demo session: mean < 6 mm, p95 < 15 mm
 /// per vertex against `ground_truth/body.ply` (this test model: 4.38 /
-/// 12.07 mm, session 6; `docs/fit.md`), asserted.
+/// 12.07 mm, 2026-12-14, commit fea5bb6; `docs/fit.md`), asserted.
 const DEMO_BAR_MEAN_MM: f64 = 6.0;
 const DEMO_BAR_P95_MM: f64 = 15.0;
 

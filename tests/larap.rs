@@ -1,4 +1,4 @@
-//! LARAP non-rigid registration (issue 5): the lattice, the solver's exact
+//! LARAP non-rigid registration: the lattice, the solver's exact
 //! cases, and registrations of the MakeHuman template to other people of the
 //! population from noisy dense surface samples (never their vertices).
 
@@ -291,7 +291,7 @@ fn rest_person(shaper: &Shaper, index: usize) -> TriMesh {
 }
 
 #[test]
-fn rest_pose_people_are_registered_within_the_issue_bounds() {
+fn rest_pose_people_are_registered_within_the_measured_bounds() {
     let shaper = shaper();
     let template = shaper.template().base_body_mesh();
     let mut solver = LarapSolver::new(&template, LarapOptions::default()).unwrap();
@@ -329,7 +329,7 @@ fn rest_pose_people_are_registered_within_the_issue_bounds() {
             r.termination,
             elapsed.as_secs_f64() * 1e3
         );
-        // Measured 14-17 mm mean, 28-38 mm p95 (docs/larap.md): the issue's
+        // Measured 14-17 mm mean, 28-38 mm p95 (docs/larap.md): the goals of
         // 10 / 25 mm are not reached from a bounding-box start (tangential
         // sliding along the limbs); these bounds pin what is reached.
         assert!(
@@ -600,10 +600,10 @@ fn articulated_start_on_rest_pose_people() {
         // the limbs, hips, shoulders and feet): articulated 8.2 / 10.1 /
         // 8.9 mm mean; with LARAP 7.48 / 6.27 / 8.00 mm mean, 19.6 / 24.2 /
         // 24.0 mm p95, surface 0.74-0.85 mm (every scale uniform: p95 20.5 /
-        // 24.6 / 25.0 mm). The issue's goal, for every person:
+        // 24.6 / 25.0 mm). The registration accuracy goal, for every person:
         assert!(
             f1.vertex.mean < 0.010 && f1.vertex.p95 < 0.025 && f1.surface.mean < 0.002,
-            "person {index}: issue goal (mean < 10, p95 < 25, surface < 2 mm): {} / {} / {} m",
+            "person {index}: goal (mean < 10, p95 < 25, surface < 2 mm): {} / {} / {} m",
             f1.vertex.mean,
             f1.vertex.p95,
             f1.surface.mean
@@ -660,10 +660,10 @@ fn articulated_start_on_posed_people() {
         // shoulders and feet): bbox + LARAP 19-34 mm mean; articulated +
         // LARAP 7.28 / 6.46 / 8.16 mm mean, 20.3 / 24.4 / 23.7 mm p95,
         // surface 0.75-0.87 mm (every scale uniform: p95 21.2 / 27.5 /
-        // 24.7 mm). The issue's goal, for every person:
+        // 24.7 mm). The registration accuracy goal, for every person:
         assert!(
             f1.vertex.mean < 0.010 && f1.vertex.p95 < 0.025 && f1.surface.mean < 0.002,
-            "person {index}: issue goal (mean < 10, p95 < 25, surface < 2 mm): {} / {} / {} m",
+            "person {index}: goal (mean < 10, p95 < 25, surface < 2 mm): {} / {} / {} m",
             f1.vertex.mean,
             f1.vertex.p95,
             f1.surface.mean

@@ -1,4 +1,4 @@
-//! Measurement accuracy after ISO 20685-1 (issue 7; `measure::accuracy`,
+//! Measurement accuracy after ISO 20685-1 (`measure::accuracy`,
 //! docs/measurements.md "Accuracy"): each committed person session replayed
 //! once on the embedded default model, its 15 measurements against the same
 //! measurements of the ground-truth body in the canonical pose (regenerated
@@ -261,7 +261,7 @@ fn same_person_in_two_poses_gives_the_same_measurements() {
         POSE_SEEDS[1],
         between.table_mm("pose A", "pose B")
     );
-    // The issue's bar: the two poses agree within the tolerances, every
+    // The two-pose bar: the two poses agree within the tolerances, every
     // measurement (reached: 15 of 15, the largest difference the chest's
     // 3.8 mm of 9).
     assert_eq!(

@@ -1,4 +1,4 @@
-//! Multi-view merge accuracy (issue 4 item 5): the committed booth sessions
+//! Multi-view merge accuracy: the committed booth sessions
 //! (rendered through the TRUE booth6 rig with the Kinect-v1 sensor model)
 //! merged from a rig whose every camera is perturbed by up to 3° and 3 cm,
 //! against the true rig; with outliers and missing pixels; and on real data
@@ -22,7 +22,7 @@ use std::path::PathBuf;
 /// What the merge reaches at 640×480 from perturbation seed 11 (worst
 /// camera): measured 0.075° / 1.53 mm with camera 0 fixed and 0.059° /
 /// 1.49 mm with camera 3 (denoised symmetric point-to-plane after radius +
-/// plane outlier removal), so the issue's bar (0.2°, 2 mm) is asserted for
+/// plane outlier removal), so the pose bar (0.2°, 2 mm) is asserted for
 /// the camera centre and a tighter guard for the rotation **at this seed**.
 /// Other perturbations of the same session land at 1.5-3.3 mm (the
 /// world-frame voxel grid's phase changes the point set;
@@ -289,7 +289,7 @@ fn demo_640_merge_recovers_every_pose_whichever_camera_is_fixed() {
 
 /// Guard, not the bar: the clean demo merged from three more perturbations
 /// (seeds 13, 23, 31; camera 0 fixed). Measured 3.28 / 2.37 / 2.09 mm worst
-/// camera centre (mean 2.58), rotations 0.07-0.10°: the issue's 2 mm is met at
+/// camera centre (mean 2.58), rotations 0.07-0.10°: the bar's 2 mm is met at
 /// seed 11 (the test above) and 31-like seeds, not at 13 or 23.
 #[test]
 fn clean_demo_from_other_perturbations_guard() {
@@ -390,7 +390,7 @@ fn outliers_and_missing_pixels_stay_within_the_bound() {
     );
     // Guard: measured 0.121° and 2.67 mm with the outlier removal (was
     // 0.160° / 5.37 mm without it, 0.27° / 10.4 mm before the denoised
-    // surface); the issue asks for the 640×480 bar (0.2°, 2 mm) here too:
+    // surface); the 640×480 bar (0.2°, 2 mm) applies here too:
     // the rotation meets it, the camera centre misses it by 0.7 mm. Other
     // seeds (perturbation:corruption 13:24, 23:25, 31:32) give 3.07, 4.02
     // and 4.58 mm, and the same perturbation without any corruption

@@ -1,4 +1,4 @@
-//! Privacy (issue 8, item 6): the tool opens no socket — so nothing can
+//! Privacy: the tool opens no socket — so nothing can
 //! listen — while it captures, merges or replays a customer's scan.
 //! Every 5 ms while the child runs, each of its file descriptors
 //! (`/proc/PID/fd/*`) is read; a socket shows as `socket:[inode]`.

@@ -1,8 +1,8 @@
-//! The capture quality gate (issue 9 item 3) on synthetic sessions made to
-//! fail each check (each test asserts its check's verdict AND that the
-//! other checks pass), and a session missing one camera that still replays
-//! (issue 7). Booth: `booth6(320, 240)` with the Kinect-v1 sensor model;
-//! people from `synth::people` (needs `fixtures/makehuman/fetch`).
+//! The capture quality gate on synthetic sessions made to fail each check
+//! (each test asserts its check's verdict AND that the other checks pass),
+//! and a session missing one camera that still replays (merged from the
+//! cameras present). Booth: `booth6(320, 240)` with the Kinect-v1 sensor
+//! model; people from `synth::people` (needs `fixtures/makehuman/fetch`).
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;

@@ -1,4 +1,4 @@
-//! The optional non-rigid refinement after the fit (`fit::refine`, issue 7
+//! The optional non-rigid refinement after the fit (`fit::refine`,
 //! `--refine`, docs/fit.md "Refinement"): LARAP with the fitted body as the
 //! template, on the demo session replayed with the embedded default model.
 //! No MakeHuman assets needed.
@@ -57,7 +57,7 @@ fn refinement_brings_the_demo_fit_closer_to_the_truth_without_folds() {
         r.iterations,
         r.time_ms
     );
-    // Measured (session 7): 3.71 / 9.40 → 3.18 / 8.49 mm, moved 0.99 mm
+    // Measured (2026-12-14, commit 3dc2d75): 3.71 / 9.40 → 3.18 / 8.49 mm, moved 0.99 mm
     // on average, 3.4 mm at most.
     assert!(
         ref_mean < fit_mean - 0.2 && ref_p95 < fit_p95,

@@ -1,4 +1,4 @@
-//! `scanbooth register` (issue 5): one scan, a batch folder with a bad file,
+//! `scanbooth register`: one scan, a batch folder with a bad file,
 //! and bad inputs that name the file and the field. Needs the MakeHuman
 //! cache (`fixtures/makehuman/fetch`).
 

@@ -281,7 +281,7 @@ fn held_out_rest_error_meets_goal() {
         mean40 * 1e3,
         max40 * 1e3
     );
-    // The goal: mean < 2 mm, max < 5 mm over all 120 held-out
+    // The joint regressor's goal: mean < 2 mm, max < 5 mm over all 120 held-out
     // bodies (measured 0.15 mm / 4.2 mm with the trunk joints at K = 768;
     // at K = 512, 0.18 / 5.2 mm on the NHANES-tuned population, and K = 256
     // everywhere gave 0.34 / 7.0 mm on the earlier, slimmer one).

@@ -1,8 +1,8 @@
 //! `scanbooth replay` end to end on the committed demo session with the
 //! embedded default model, and `scanbooth fit` on the cloud it merged
-//! (issue 7), and the two low-resolution fixture sessions. The accuracy
-//! asserted is the issue's bar: 6 mm mean / 15 mm p95 per-vertex distance to
-//! the ground truth at 640×480 (measured 3.71 / 9.40 mm, session 7),
+//! and the two low-resolution fixture sessions. The accuracy
+//! asserted is the fit accuracy bar: 6 mm mean / 15 mm p95 per-vertex distance to
+//! the ground truth at 640×480 (measured 3.71 / 9.40 mm, 2026-12-14, commit 3dc2d75),
 //! below 10 mm mean at 320×240 (4.68) and below 15 mm at 160×120 (7.92);
 //! docs/fit.md says where the error sits.
 
@@ -106,7 +106,7 @@ fn replay_of_the_demo_session_writes_every_output_and_fits_the_body() {
         .as_f64()
         .unwrap();
     // Ground truth 1659.1 mm (docs/measurements.md); the fit is 4 mm tall
-    // (session 6): a guard at 10 mm, ISO 20685-1 allows 4 mm
+    // (2026-12-14, commit fea5bb6): a guard at 10 mm, ISO 20685-1 allows 4 mm
     // (tests/measure_accuracy.rs compares every measurement).
     assert!((stature - 1659.1).abs() < 10.0, "stature {stature} mm");
     let csv = std::fs::read_to_string(out.join("measurements.csv")).unwrap();
@@ -202,8 +202,8 @@ fn replay_with_a_missing_model_file_names_it() {
 
 #[test]
 fn low_resolution_sessions_degrade_gracefully() {
-    // The issue's bars: below 10 mm mean at 320×240, below 15 mm at 160×120
-    // (measured 4.82 / 12.87 and 7.95 / 16.10 mm mean / p95, session 6).
+    // The fit accuracy bars: below 10 mm mean at 320×240, below 15 mm at 160×120
+    // (measured 4.82 / 12.87 and 7.95 / 16.10 mm mean / p95, 2026-12-14, commit fea5bb6).
     let tmp = tempfile::tempdir().unwrap();
     for (session, bar) in [("lowres-320", 10.0), ("lowres-160", 15.0)] {
         let dir = root().join("fixtures/sessions").join(session);

@@ -1,5 +1,5 @@
-//! Hostile headers are refused before any large allocation (issue 8, item
-//! 2): each small file claims a huge size, and `scanbooth info` runs on it
+//! Hostile headers are refused before any large allocation:
+//! each small file claims a huge size, and `scanbooth info` runs on it
 //! in a child process whose address space is limited to 128 MiB
 //! (`ulimit -v`). An attempt to allocate what the header claims would abort
 //! the child (allocation failure → SIGABRT); a refusal is the bad-input

@@ -1,4 +1,4 @@
-//! `scanbooth rig check` (issue 9, item 1): synthetic empty-booth sessions,
+//! `scanbooth rig check`: synthetic empty-booth sessions,
 //! healthy and with one camera broken, checked through the replay source;
 //! verdicts asserted per camera. Then the binary: exit codes, JSON, a bad
 //! rig file.

@@ -1,4 +1,4 @@
-//! The SCAPE baseline encoding (issue 6 part 3): exact round trips of the
+//! The SCAPE baseline encoding: exact round trips of the
 //! template, a shaped person and an LBS-posed person; linearity; the part
 //! rotation factored out; bad inputs; and the Poisson solve against a dense
 //! pseudo-inverse oracle on tiny meshes.

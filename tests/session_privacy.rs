@@ -1,4 +1,4 @@
-//! `scanbooth session purge|anonymize` (issue 8, item 6): a purge removes
+//! `scanbooth session purge|anonymize`: a purge removes
 //! every file of the session and of the named outputs (and refuses a folder
 //! that is not a session), an anonymised copy keeps the depth frames
 //! bit-exact and drops colour frames and identifying metadata.

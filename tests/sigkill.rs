@@ -1,4 +1,4 @@
-//! Crash safety end to end (issue 8, item 5): `scanbooth capture` killed
+//! Crash safety end to end: `scanbooth capture` killed
 //! with SIGKILL at 100 seeded moments — while it renders the simulated
 //! views, creates the session, or records — and every session left behind
 //! is valid: it opens and verifies, every listed frame reads back through

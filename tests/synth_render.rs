@@ -419,7 +419,7 @@ fn axial_noise_sigma_matches_the_model_at_three_depths() {
             .sqrt();
         let expected = axial_sigma_m(&cam.sensor, z);
         eprintln!("z {z} m: σ measured {sd:e} m, model {expected:e} m");
-        // The issue asks for 10 %; with 307 200 samples the estimate is good
+        // The requirement is 10 %; with 307 200 samples the estimate is good
         // to ~0.3 %, so hold it to 3 %.
         assert!(
             (sd / expected - 1.0).abs() < 0.03,

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""trimesh peer of our LARAP registration (issue 5).
+"""trimesh peer of our LARAP registration.
 
 Runs trimesh.registration.nricp_amberg (Amberg et al. 2007, optimal-step
 non-rigid ICP) on the pair written by

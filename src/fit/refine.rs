@@ -1,4 +1,4 @@
-//! Optional non-rigid refinement after the model fit (issue 7, `--refine`).
+//! Optional non-rigid refinement after the model fit (`--refine`).
 //!
 //! The fitted body is the template of a LARAP registration
 //! ([`crate::register::larap`], paper §2.1) onto the same scan: the

@@ -1,4 +1,4 @@
-//! The rig health check (`scanbooth rig check`, issue 9 item 1): is every
+//! The rig health check (`scanbooth rig check`): is every
 //! camera of the rig streaming, are its depth units right, is its pose the
 //! calibrated one, do neighbouring views agree? Run every morning on the
 //! empty booth. docs/rig-check.md is the operator's version of this text.

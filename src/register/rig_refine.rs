@@ -1,5 +1,5 @@
 //! `scanbooth calib refine`: a rig's extrinsics refined from recorded
-//! sessions (issue 9, item 2; docs/calibration.md, "Refining the
+//! sessions (docs/calibration.md, "Refining the
 //! calibration from sessions").
 //!
 //! Every session's selected shot(s) are processed with the IN rig's

@@ -335,7 +335,7 @@ pub fn replay_session(
     Ok(report)
 }
 
-/// The warnings of a shot merged without some cameras (issue 7): one per
+/// The warnings of a shot merged without some cameras: one per
 /// missing camera, and one when the fixed camera had to be replaced.
 fn missing_camera_notes(session: &Session, shot: usize, partial: &PartialMerge) -> CaptureNotes {
     let total = session.manifest().rig.cameras.len();
