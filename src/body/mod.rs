@@ -15,6 +15,7 @@ pub mod regressor;
 pub mod rig;
 pub mod shape;
 pub mod skeleton;
+mod skeleton_error;
 pub mod skinning;
 pub mod target;
 pub mod template;

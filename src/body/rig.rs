@@ -19,7 +19,7 @@
 //! This module only parses and validates the hierarchy; positions come from a
 //! mesh in [`crate::body::skeleton::Skeleton::from_rig`].
 
-use super::skeleton::SkeletonError;
+use super::skeleton_error::SkeletonError;
 use glam::DVec3;
 use serde::Deserialize;
 use std::collections::{BTreeMap, HashMap};
