@@ -29,20 +29,13 @@
 //! Units: metres; the mesh's frame, +Y up, facing +Z (the template's).
 
 use super::MeasureError;
-use super::body::BodyMesh;
+use super::body_mesh::BodyMesh;
 use super::landmarks;
+pub use super::landmarks::{CROTCH_VERTEX, OMPHALION_VERTEX};
 use super::slice::{Plane, SliceLoop, hull_perimeter, loop_around, slice_mesh};
 use crate::body::template::Template;
 use crate::geom::TriMesh;
 use glam::{DVec3, Vec3};
-
-/// Full (= body) index in `base.obj` of the omphalion: the front-midline
-/// skin vertex at the bottom of the navel pit ([`find_omphalion`]).
-pub const OMPHALION_VERTEX: u32 = 4121;
-
-/// Full (= body) index in `base.obj` of the crotch: the lowest skin vertex
-/// on the midline (x = 0).
-pub const CROTCH_VERTEX: u32 = 4376;
 
 /// The hip search starts this far above the crotch (m): right above it the
 /// slice is a thin bridge between the thighs.

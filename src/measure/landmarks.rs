@@ -31,6 +31,15 @@ pub const BODY_VERTEX_COUNT: usize = 13380;
 /// Two skin vertices whose midpoint stands for a joint (module docs).
 pub type Proxy = [u32; 2];
 
+/// Full (= body) index in `base.obj` of the omphalion: the front-midline
+/// skin vertex at the bottom of the navel pit
+/// ([`find_omphalion`](super::girth::find_omphalion)).
+pub const OMPHALION_VERTEX: u32 = 4121;
+
+/// Full (= body) index in `base.obj` of the crotch: the lowest skin vertex
+/// on the midline (x = 0).
+pub const CROTCH_VERTEX: u32 = 4376;
+
 /// The back-midline vertex at the omphalion's height (nearest in y among
 /// the midline skin vertices with z below the omphalion's by 5 cm): with
 /// the omphalion it gives the point that picks the torso loop.
@@ -191,7 +200,7 @@ fn wrist_proxies(template: &Template) -> Option<Vec<u32>> {
 /// [`WAIST_BACK`] by its rule.
 pub fn find_waist_back(template: &Template) -> Option<u32> {
     let p = body_positions(template);
-    let navel = p.get(super::girth::OMPHALION_VERTEX as usize)?;
+    let navel = p.get(OMPHALION_VERTEX as usize)?;
     back_midline_at(template, navel.y, navel.z - 0.05)
 }
 

@@ -14,6 +14,7 @@
 
 pub mod accuracy;
 pub mod body;
+mod body_mesh;
 pub mod girth;
 pub mod landmarks;
 pub mod length;
