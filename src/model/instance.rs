@@ -31,7 +31,7 @@
 //! every `R_j` the identity with the root head at the template's: the
 //! rest pose of the calibration bodies with the instance's own bone lengths.
 
-use super::encoding::{EncodingError, check_finite_positions, check_len};
+use super::encoding_error::{EncodingError, check_finite_positions, check_len};
 use crate::body::regressor::JointRegressor;
 use crate::body::rig::RigFile;
 use crate::body::skeleton::Skeleton;

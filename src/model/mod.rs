@@ -7,6 +7,7 @@
 //! to bone j's local frame, the inverse of `bone_to_world`).
 
 pub mod encoding;
+mod encoding_error;
 pub mod file;
 pub mod global;
 pub mod instance;
