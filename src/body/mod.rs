@@ -8,6 +8,7 @@
 pub mod assets;
 pub mod bmi;
 pub mod freeform;
+mod gltf_skin;
 pub mod macros;
 pub mod population;
 pub mod pose;

@@ -16,15 +16,20 @@
 //! truncation dropped at worst (MakeHuman's `cmu_mb` weights: see
 //! docs/outputs.md).
 //!
+//! The writer takes a plain skin description ([`SkinnedMesh`]: positions,
+//! normals, triangles, the joints as [`GltfBone`]s with names, parents and
+//! bind-pose frames, and per-vertex influences) and knows nothing of the
+//! body module, which fills it from its skeleton and skin weights
+//! ([`GltfBone::from_skeleton`], [`SkinnedMesh::new`], both in
+//! `body/gltf_skin.rs`).
+//!
 //! The JSON chunk is written with serde_json and the GLB container by hand
 //! (12-byte header, JSON chunk padded with spaces, BIN chunk); the tests
 //! parse the result back with the `gltf` crate and `tools/gltf-validate`
 //! runs the Khronos validator on it.
 
-use crate::body::skeleton::Skeleton;
-use crate::body::weights::SkinWeights;
 use crate::error::{Classify, ErrorClass, classify_io};
-use crate::geom::{RigidTransform, TriMesh, orthonormality_error};
+use crate::geom::{RigidTransform, orthonormality_error};
 use glam::{DQuat, Vec3};
 use serde_json::{Value, json};
 use std::path::Path;
@@ -67,7 +72,7 @@ impl Classify for GltfError {
     }
 }
 
-fn invalid(field: impl Into<String>, reason: impl Into<String>) -> GltfError {
+pub(crate) fn invalid(field: impl Into<String>, reason: impl Into<String>) -> GltfError {
     GltfError::Invalid {
         field: field.into(),
         reason: reason.into(),
@@ -105,73 +110,7 @@ pub struct SkinnedMesh {
     pub weights: Vec<Vec<(u32, f64)>>,
 }
 
-impl GltfBone {
-    /// The joints of a skeleton at rest (names, parents and rest frames).
-    pub fn from_skeleton(skeleton: &Skeleton) -> Vec<GltfBone> {
-        skeleton
-            .bones
-            .iter()
-            .map(|b| GltfBone {
-                name: b.name.clone(),
-                parent: b.parent,
-                bone_to_world: b.bone_to_world,
-            })
-            .collect()
-    }
-}
-
 impl SkinnedMesh {
-    /// A skinned mesh from a mesh in the bind pose, its joints and skin
-    /// weights (indexed like the mesh's vertices and like `bones`). Normals:
-    /// the mesh's own, else [`TriMesh::vertex_normals`]. Errors: vertex or
-    /// bone counts that differ from the weights'.
-    pub fn new(
-        mesh: &TriMesh,
-        bones: Vec<GltfBone>,
-        weights: &SkinWeights,
-    ) -> Result<SkinnedMesh, GltfError> {
-        if weights.vertex_count() != mesh.positions.len() {
-            return Err(invalid(
-                "weights",
-                format!(
-                    "expected one row per mesh vertex ({}), found {}",
-                    mesh.positions.len(),
-                    weights.vertex_count()
-                ),
-            ));
-        }
-        if weights.bone_count() != bones.len() {
-            return Err(invalid(
-                "bones",
-                format!(
-                    "the skin weights refer to {} bones, {} given",
-                    weights.bone_count(),
-                    bones.len()
-                ),
-            ));
-        }
-        let normals = match &mesh.normals {
-            Some(n) => n.clone(),
-            None => mesh.vertex_normals(),
-        };
-        let weights = (0..weights.vertex_count())
-            .map(|i| {
-                weights
-                    .vertex(i)
-                    .iter()
-                    .map(|inf| (inf.bone, inf.weight))
-                    .collect()
-            })
-            .collect();
-        Ok(SkinnedMesh {
-            positions: mesh.positions.clone(),
-            normals,
-            triangles: mesh.triangles.clone(),
-            bones,
-            weights,
-        })
-    }
-
     /// Checks counts, indices, finiteness, rigid bone frames and an acyclic
     /// hierarchy; the error names the field.
     pub fn validate(&self) -> Result<(), GltfError> {
