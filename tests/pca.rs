@@ -1,4 +1,4 @@
-//! PCA (src/model/pca.rs): the Gram path against exactly known low-rank data
+//! PCA (src/model/pca/): the Gram path against exactly known low-rank data
 //! and a brute-force covariance eigendecomposition, the randomised path
 //! against the Gram path, and the input errors.
 
