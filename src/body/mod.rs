@@ -8,6 +8,7 @@
 pub mod assets;
 pub mod bmi;
 pub mod freeform;
+mod gltf_skin;
 pub mod macros;
 pub mod population;
 pub mod pose;
@@ -15,6 +16,7 @@ pub mod regressor;
 pub mod rig;
 pub mod shape;
 pub mod skeleton;
+mod skeleton_error;
 pub mod skinning;
 pub mod target;
 pub mod template;
