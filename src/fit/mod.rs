@@ -24,6 +24,7 @@ pub mod evidence;
 pub mod jacobian;
 pub mod lm;
 pub mod prior;
+pub mod detail;
 pub mod refine;
 pub mod schedule;
 pub mod stats;

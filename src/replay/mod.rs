@@ -5,8 +5,10 @@
 //! ```text
 //! OUT/                       0700 (customer data)
 //!   merged.ply               the merged cloud (world m, normals, camera ids)   [replay only]
-//!   body.ply, body.obj       the fitted body in the scan pose (world m)
-//!   body_canonical.ply/.obj  the fitted body in the canonical pose (measurements are taken here)
+//!   body.ply, body.obj       the fitted body with its detail layer in the scan pose (world m)
+//!   body_canonical.ply/.obj  the same body in the canonical pose (measurements are taken here)
+//!   body_model.ply           the model fit alone, scan pose (the detail layer's base)
+//!   body_model_canonical.ply … and in the canonical pose
 //!   body.glb                 glTF 2.0: canonical body, skeleton, inverse bind matrices, skin weights
 //!   fit.json                 coefficients β (σ), pose, residuals (mm), stages, timings, versions
 //!   measurements.json/.csv   the measurement set (mm), docs/measurements.md
@@ -34,6 +36,7 @@ use serde_json::{Value, json};
 
 use crate::depth::ProcessOptions;
 use crate::error::{Classify, ErrorClass, classify_io};
+use crate::fit::detail::{Detail, DetailError, DetailOptions, detail};
 use crate::fit::refine::{RefineError, RefineOptions, Refined, refine};
 use crate::fit::{FitError, FitModel, FitOptions, FitResult, fit_body};
 use crate::geom::{PointCloud, TriMesh};
@@ -71,6 +74,9 @@ pub enum ReplayError {
     /// The optional refinement failed.
     #[error(transparent)]
     Refine(#[from] RefineError),
+    /// The detail layer failed.
+    #[error(transparent)]
+    Detail(#[from] DetailError),
     /// The skeleton of the fitted body could not be embedded.
     #[error(transparent)]
     Encoding(#[from] EncodingError),
@@ -116,6 +122,7 @@ impl Classify for ReplayError {
             ReplayError::Model(e) => e.class(),
             ReplayError::Fit(e) => e.class(),
             ReplayError::Refine(e) => e.class(),
+            ReplayError::Detail(e) => e.class(),
             ReplayError::Encoding(e) => e.class(),
             ReplayError::Measure(e) => e.class(),
             ReplayError::Gltf(e) => e.class(),
@@ -135,8 +142,8 @@ impl Classify for ReplayError {
 }
 
 /// Settings of a replay (default: shot 0, the rig's first camera fixed,
-/// every stage's defaults).
-#[derive(Debug, Clone, Default)]
+/// every stage's defaults, the detail layer on).
+#[derive(Debug, Clone)]
 pub struct ReplayOptions {
     /// Which shot of the session.
     pub shot: usize,
@@ -157,6 +164,28 @@ pub struct ReplayOptions {
     /// and `body_refined_canonical.ply` beside the fitted body; the
     /// measurements stay on the model fit (docs/fit.md "Refinement").
     pub refine: Option<RefineOptions>,
+    /// The detail layer after the fit ([`crate::fit::detail`]): `Some`
+    /// (the default) makes the body files and the measurements the
+    /// customer's own surface and writes the model-only body beside them as
+    /// `body_model.ply` / `body_model_canonical.ply`; `None` measures the
+    /// model fit.
+    pub detail: Option<DetailOptions>,
+}
+
+impl Default for ReplayOptions {
+    fn default() -> Self {
+        ReplayOptions {
+            shot: 0,
+            fixed: None,
+            process: ProcessOptions::default(),
+            merge: MultiviewOptions::default(),
+            fit: FitOptions::default(),
+            preview: PreviewOptions::default(),
+            quality: QualityOptions::default(),
+            refine: None,
+            detail: Some(DetailOptions::default()),
+        }
+    }
 }
 
 /// Wall-clock time of each stage (ms).
@@ -168,6 +197,8 @@ pub struct Timings {
     pub fit_ms: f64,
     /// The optional refinement (0 without `--refine`).
     pub refine_ms: f64,
+    /// The detail layer (0 without it).
+    pub detail_ms: f64,
     /// The measurements (they run beside the preview).
     pub measure_ms: f64,
     /// Writing every output file (preview and GLB included): the wall time
@@ -184,6 +215,9 @@ pub struct BodyReport {
     pub fit: FitResult,
     /// The refined body (`ReplayOptions::refine`).
     pub refined: Option<Refined>,
+    /// The detailed body (`ReplayOptions::detail`); when present, the body
+    /// files and the measurements are its.
+    pub detail: Option<Detail>,
     /// The measurements on the canonical body.
     pub measurements: Measurements,
     /// The merge report (replay only).
@@ -451,6 +485,18 @@ fn run(
     };
     let refine_ms = if refined.is_some() { ms(t) } else { 0.0 };
     let t = Instant::now();
+    let detailed = match &options.detail {
+        Some(o) => Some(detail(&fit.scan_mesh, &fit.canonical_mesh, cloud, o)?),
+        None => None,
+    };
+    let detail_ms = if detailed.is_some() { ms(t) } else { 0.0 };
+    // The body the files and the measurements are of: the detailed one when
+    // the layer ran, else the model fit.
+    let (body_scan, body_canonical) = match &detailed {
+        Some(d) => (&d.scan_mesh, &d.canonical_mesh),
+        None => (&fit.scan_mesh, &fit.canonical_mesh),
+    };
+    let t = Instant::now();
     ensure_out(out)?;
     // The preview (the slowest output: every scan point's distance to the
     // body) is rendered on its own thread beside the measurements and the
@@ -458,11 +504,11 @@ fn run(
     let preview = out.join("preview.png");
     let (written, preview_written) = std::thread::scope(|scope| {
         let preview_job = scope.spawn(|| -> Result<(), ReplayError> {
-            let image = render_preview(&fit.scan_mesh, Some(cloud), &options.preview)?;
+            let image = render_preview(body_scan, Some(cloud), &options.preview)?;
             write_preview_png(&preview, &image)?;
             Ok(())
         });
-        let written = measure_and_write(model, &fit, out);
+        let written = measure_and_write(model, body_scan, body_canonical, out);
         let preview_written = preview_job.join().unwrap_or_else(|_| {
             Err(ReplayError::Argument {
                 field: "preview",
@@ -474,6 +520,19 @@ fn run(
     let (measurements, mut files, measure_ms) = written?;
     preview_written?;
     files.push(preview);
+    if detailed.is_some() {
+        for (name, mesh) in [
+            ("body_model.ply", &fit.scan_mesh),
+            ("body_model_canonical.ply", &fit.canonical_mesh),
+        ] {
+            let path = out.join(name);
+            write_file(
+                &path,
+                &encode_mesh_ply(mesh, PlyEncoding::BinaryLittleEndian)?,
+            )?;
+            files.push(path);
+        }
+    }
     if let Some(r) = &refined {
         for (name, bytes) in [
             (
@@ -497,6 +556,7 @@ fn run(
         merge_ms,
         fit_ms,
         refine_ms,
+        detail_ms,
         measure_ms,
         outputs_ms: (ms(t) - measure_ms).max(0.0),
         total_ms: 0.0,
@@ -514,6 +574,19 @@ fn run(
                 "termination": r.termination,
                 "time_ms": r.time_ms,
             }),
+        );
+    }
+    if let Value::Object(map) = &mut fit_json {
+        map.insert(
+            "detail".into(),
+            match &detailed {
+                Some(d) => json!({
+                    "method": "normal displacement solved against the scan both ways, membrane + bending smoothness (docs/fit.md, The detail layer)",
+                    "body_files": "body.ply/.obj/.glb and body_canonical.* are the detailed body; body_model*.ply the model fit",
+                    "stats": d.stats,
+                }),
+                None => Value::Null,
+            },
         );
     }
     add_capture_notes(
@@ -544,6 +617,7 @@ fn run(
     Ok(BodyReport {
         fit,
         refined,
+        detail: detailed,
         measurements,
         merge,
         files,
@@ -557,11 +631,12 @@ fn run(
 /// files (in [`run`]'s order); the measurements' time (ms).
 fn measure_and_write(
     model: &Model,
-    fit: &FitResult,
+    scan: &TriMesh,
+    canonical: &TriMesh,
     out: &Path,
 ) -> Result<(Measurements, Vec<PathBuf>, f64), ReplayError> {
     let t = Instant::now();
-    let measurements = measure_body(&fit.canonical_mesh)?;
+    let measurements = measure_body(canonical)?;
     let measure_ms = ms(t);
     let mut files = Vec::new();
     let mut put = |name: &str, bytes: Vec<u8>| -> Result<(), ReplayError> {
@@ -572,17 +647,14 @@ fn measure_and_write(
     };
     put(
         "body.ply",
-        encode_mesh_ply(&fit.scan_mesh, PlyEncoding::BinaryLittleEndian)?,
+        encode_mesh_ply(scan, PlyEncoding::BinaryLittleEndian)?,
     )?;
-    put("body.obj", encode_obj(&fit.scan_mesh).into_bytes())?;
+    put("body.obj", encode_obj(scan).into_bytes())?;
     put(
         "body_canonical.ply",
-        encode_mesh_ply(&fit.canonical_mesh, PlyEncoding::BinaryLittleEndian)?,
+        encode_mesh_ply(canonical, PlyEncoding::BinaryLittleEndian)?,
     )?;
-    put(
-        "body_canonical.obj",
-        encode_obj(&fit.canonical_mesh).into_bytes(),
-    )?;
+    put("body_canonical.obj", encode_obj(canonical).into_bytes())?;
     put("measurements.json", measurements_json(&measurements)?)?;
     let mut csv = Vec::new();
     measurements
@@ -593,7 +665,7 @@ fn measure_and_write(
         })?;
     put("measurements.csv", csv)?;
     let glb = out.join("body.glb");
-    write_skinned_glb(&glb, &skinned_canonical(model, &fit.canonical_mesh)?)?;
+    write_skinned_glb(&glb, &skinned_canonical(model, canonical)?)?;
     files.push(glb);
     Ok((measurements, files, measure_ms))
 }

@@ -201,6 +201,26 @@ pub fn summary_markdown(run: &AccuracyRun) -> String {
             format!("{:.1} %", 100.0 * s.share_within),
         ),
         (
+            "covered vertices → truth surface, mean (mm)",
+            over(&s.covered_to_truth_mean_mm),
+        ),
+        (
+            "share of vertices > 1 mm worse than the model fit",
+            over(&s.worse_than_model_share),
+        ),
+        (
+            "model fit alone: per-vertex mean (mm)",
+            over(&s.model_vertex_mean_mm),
+        ),
+        (
+            "model fit alone: canonical shape (mm)",
+            over(&s.model_canonical_mean_mm),
+        ),
+        (
+            "model fit alone: measurements within ISO 20685-1",
+            format!("{:.1} %", 100.0 * s.model_share_within),
+        ),
+        (
             "median times: synth / merge / fit / replay (ms)",
             format!(
                 "{:.0} / {:.0} / {:.0} / {:.0}",

@@ -46,6 +46,9 @@ use serde::Serialize;
 pub const FLIP_FACING_DEG: f64 = 45.0;
 /// A per-vertex mean above this (mm) is a flip.
 pub const FLIP_VERTEX_MM: f64 = 100.0;
+/// A vertex of the detailed body within this distance of a scan point (m)
+/// counts as covered by the scan (`covered_to_truth_surface`).
+pub const COVERED_M: f32 = 0.006;
 
 /// Mean, 95th percentile and maximum of a set of distances (mm).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
@@ -136,6 +139,20 @@ pub struct FitScore {
     /// Every measurement against the truth in the model's canonical pose
     /// (the reference of [`FitScore::canonical`]).
     pub measurements_model_canonical: Vec<MeasurementScore>,
+    /// The model fit alone (the detail layer's base), vertex by vertex,
+    /// scan pose; the same as `vertex` when the replay ran no detail layer.
+    pub model_vertex: Spread,
+    /// The model fit's canonical body against the truth in the model's
+    /// canonical pose (as `canonical`).
+    pub model_canonical: Spread,
+    /// The model fit's measurements against the truth's rest body.
+    pub model_measurements: Vec<MeasurementScore>,
+    /// The detailed vertices the scan covers (within [`COVERED_M`] of a scan
+    /// point) to the truth's surface; zeros without a detail layer.
+    pub covered_to_truth_surface: Spread,
+    /// Share of vertices where the body is more than 1 mm further from the
+    /// truth than the model fit's vertex (0 without a detail layer).
+    pub worse_than_model_share: f64,
     /// The replay's stage timings (ms).
     pub timings: Timings,
     /// The replay's warnings.
@@ -258,11 +275,41 @@ fn measurement_scores(reference: &Measurements, measured: &Measurements) -> Vec<
 /// `trunk` are the body vertices of the trunk (for the facing).
 pub fn score_fit(report: &BodyReport, truth: &Truth<'_>, trunk: &[usize]) -> FitScore {
     let truth_posed = truth.posed;
-    let fitted = &report.fit.scan_mesh;
-    let vertex = Spread::of(&vertex_distances(&fitted.positions, &truth_posed.positions));
-    let fit_to_truth_surface = Spread::of(&surface_distances(truth_posed, &fitted.positions));
+    // The body of the replay's files: the detailed one when the layer ran.
+    let (fitted, canonical_fit) = match &report.detail {
+        Some(d) => (&d.scan_mesh, &d.canonical_mesh),
+        None => (&report.fit.scan_mesh, &report.fit.canonical_mesh),
+    };
+    let vertex_errors = vertex_distances(&fitted.positions, &truth_posed.positions);
+    let vertex = Spread::of(&vertex_errors);
+    let to_truth = surface_distances(truth_posed, &fitted.positions);
+    let fit_to_truth_surface = Spread::of(&to_truth);
     let truth_to_fit_surface = Spread::of(&surface_distances(fitted, &truth_posed.positions));
-    let canonical_fit = &report.fit.canonical_mesh;
+    let model_errors = vertex_distances(&report.fit.scan_mesh.positions, &truth_posed.positions);
+    let model_vertex = Spread::of(&model_errors);
+    let model_canonical = aligned(&report.fit.canonical_mesh, &truth.model_canonical);
+    let model_measurements = match &report.detail {
+        Some(_) => measure_body(&report.fit.canonical_mesh)
+            .map(|m| measurement_scores(&truth.rest_measurements, &m))
+            .unwrap_or_default(),
+        None => measurement_scores(&truth.rest_measurements, &report.measurements),
+    };
+    let covered: Vec<f64> = match &report.detail {
+        Some(d) => to_truth
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| d.coverage_m.get(*i).is_some_and(|c| *c <= COVERED_M))
+            .map(|(_, e)| *e)
+            .collect(),
+        None => Vec::new(),
+    };
+    let covered_to_truth_surface = Spread::of(&covered);
+    let worse = vertex_errors
+        .iter()
+        .zip(&model_errors)
+        .filter(|(d, m)| **d > **m + 1e-3)
+        .count();
+    let worse_than_model_share = worse as f64 / vertex_errors.len().max(1) as f64;
     let canonical = aligned(canonical_fit, &truth.model_canonical);
     let canonical_vs_rest = aligned(canonical_fit, truth.rest);
     let measurements = measurement_scores(&truth.rest_measurements, &report.measurements);
@@ -287,6 +334,11 @@ pub fn score_fit(report: &BodyReport, truth: &Truth<'_>, trunk: &[usize]) -> Fit
         within: measurements.iter().filter(|m| m.within).count(),
         measurements,
         measurements_model_canonical,
+        model_vertex,
+        model_canonical,
+        model_measurements,
+        covered_to_truth_surface,
+        worse_than_model_share,
         timings: report.timings.clone(),
         warnings: report.warnings.clone(),
     }

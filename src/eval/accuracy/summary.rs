@@ -129,6 +129,19 @@ pub struct Summary {
     pub share_within_model_canonical: f64,
     /// Per measurement against the truth in the model's canonical pose.
     pub measurements_model_canonical: Vec<MeasurementSummary>,
+    /// Per-person mean per-vertex error of the model fit alone (mm).
+    pub model_vertex_mean_mm: OverPeople,
+    /// Per-person mean canonical error of the model fit alone (mm).
+    pub model_canonical_mean_mm: OverPeople,
+    /// The model fit's share within (its own measurements).
+    pub model_share_within: f64,
+    /// The model fit's measurements, per measurement.
+    pub model_measurements: Vec<MeasurementSummary>,
+    /// Per-person mean distance of the covered body vertices to the truth's
+    /// surface (mm).
+    pub covered_to_truth_mean_mm: OverPeople,
+    /// Per-person share of vertices more than 1 mm worse than the model fit.
+    pub worse_than_model_share: OverPeople,
     /// Stage-time medians.
     pub timings: TimingSummary,
 }
@@ -218,6 +231,8 @@ pub fn summarise(scores: &[PersonScore]) -> Summary {
     let (measurements, share_within) = per_measurement(&fits, &|f| &f.measurements);
     let (measurements_model_canonical, share_within_model_canonical) =
         per_measurement(&fits, &|f| &f.measurements_model_canonical);
+    let (model_measurements, model_share_within) =
+        per_measurement(&fits, &|f| &f.model_measurements);
     Summary {
         people: scores.len(),
         fitted: fits.len(),
@@ -237,6 +252,12 @@ pub fn summarise(scores: &[PersonScore]) -> Summary {
         measurements,
         share_within_model_canonical,
         measurements_model_canonical,
+        model_vertex_mean_mm: spread(&|s| s.model_vertex).0,
+        model_canonical_mean_mm: spread(&|s| s.model_canonical).0,
+        model_share_within,
+        model_measurements,
+        covered_to_truth_mean_mm: spread(&|s| s.covered_to_truth_surface).0,
+        worse_than_model_share: over(&|s| s.worse_than_model_share),
         timings: TimingSummary {
             synth_ms: median(scores.iter().map(|s| s.synth_ms)),
             merge_ms: median(fits.iter().map(|f| f.timings.merge_ms)),
