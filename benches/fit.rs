@@ -9,6 +9,10 @@
 //! - `fit/fit_body demo 640x480 default model`: the embedded default model
 //!   (`models/default.sbmodel`, what `scanbooth replay` uses).
 //!
+//! - `fit/detail demo 640x480 default model`: the detail layer
+//!   (`fit::detail`, default options) on the default model's fit of the
+//!   same cloud.
+//!
 //! Setup (the models, the merge of the demo session) is not measured.
 //! Needs the MakeHuman cache (`fixtures/makehuman/fetch`).
 //! Run with `cargo bench --bench fit` (or `--profile test` to reuse the
@@ -21,6 +25,7 @@ use scanbooth::body::pose::Poser;
 use scanbooth::body::regressor::{FitOptions as RegressorOptions, JointRegressor};
 use scanbooth::body::skeleton::Skeleton;
 use scanbooth::depth::ProcessOptions;
+use scanbooth::fit::detail::{DetailOptions, detail};
 use scanbooth::fit::{FitModel, FitOptions, fit_body};
 use scanbooth::model::Model;
 use scanbooth::model::encoding::Encoding;
@@ -122,6 +127,18 @@ fn bench_fit(c: &mut Criterion) {
                 black_box(&default_fit_model),
                 black_box(&cloud),
                 &default_options,
+            )
+            .unwrap()
+        })
+    });
+    let fitted = fit_body(&default_fit_model, &cloud, &default_options).unwrap();
+    group.bench_function("detail demo 640x480 default model", |b| {
+        b.iter(|| {
+            detail(
+                black_box(&fitted.scan_mesh),
+                black_box(&fitted.canonical_mesh),
+                black_box(&cloud),
+                &DetailOptions::default(),
             )
             .unwrap()
         })

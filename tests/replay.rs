@@ -33,12 +33,14 @@ fn per_vertex_mm(a: &Path, b: &Path) -> (f64, f64) {
     (mean, d[(0.95 * (d.len() - 1) as f64).round() as usize])
 }
 
-const OUTPUTS: [&str; 10] = [
+const OUTPUTS: [&str; 12] = [
     "merged.ply",
     "body.ply",
     "body.obj",
     "body_canonical.ply",
     "body_canonical.obj",
+    "body_model.ply",
+    "body_model_canonical.ply",
     "measurements.json",
     "measurements.csv",
     "body.glb",
@@ -132,6 +134,29 @@ fn replay_of_the_demo_session_writes_every_output_and_fits_the_body() {
     let all: Vec<usize> = (0..truth.len()).collect();
     let turn = scanbooth::eval::accuracy::score::facing_error_deg(&truth, &fitted, &all);
     assert!(turn.abs() < 3.0, "the fitted body is turned {turn:.1}°");
+
+    // The detail layer: body.ply is the model fit plus the layer, no worse
+    // than the model fit alone (body_model.ply) against the truth, and
+    // fit.json says what the layer did.
+    let (model_mean, model_p95) = per_vertex_mm(
+        &out.join("body_model.ply"),
+        &root().join("fixtures/sessions/demo/ground_truth/body.ply"),
+    );
+    eprintln!("demo replay, the model fit alone: mean {model_mean:.2} mm, p95 {model_p95:.2} mm");
+    assert!(
+        mean <= model_mean + 0.05 && p95 <= model_p95 + 0.2,
+        "detailed {mean:.2} / {p95:.2} mm against the model fit's {model_mean:.2} / {model_p95:.2}"
+    );
+    let d = &fit["detail"]["stats"];
+    let covered = d["covered_fraction"].as_f64().unwrap();
+    let moved = d["displacement_mean_abs_mm"].as_f64().unwrap();
+    let (before, after) = (
+        d["residual_before_mm"].as_f64().unwrap(),
+        d["residual_after_mm"].as_f64().unwrap(),
+    );
+    assert!(covered > 0.7 && covered < 1.0, "covered share {covered}");
+    assert!(moved > 0.1 && moved < 3.0, "the layer moved {moved} mm");
+    assert!(after < before, "residual {before} → {after} mm");
 
     // The same cloud through `scanbooth fit` gives the same body; with
     // `--refine` also the refined one (docs/fit.md "Refinement").

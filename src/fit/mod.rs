@@ -19,12 +19,12 @@
 //! template's). Angles in radians unless a name says `_deg`.
 
 pub mod correspond;
+pub mod detail;
 pub mod error;
 pub mod evidence;
 pub mod jacobian;
 pub mod lm;
 pub mod prior;
-pub mod detail;
 pub mod refine;
 pub mod schedule;
 pub mod stats;

@@ -39,13 +39,13 @@ use crate::error::{Classify, ErrorClass, classify_io};
 use crate::fit::detail::{Detail, DetailError, DetailOptions, detail};
 use crate::fit::refine::{RefineError, RefineOptions, Refined, refine};
 use crate::fit::{FitError, FitModel, FitOptions, FitResult, fit_body};
-use crate::geom::{PointCloud, TriMesh};
+use crate::geom::PointCloud;
 use crate::io::atomic::{create_private_dir, write_atomic};
-use crate::io::gltf::{GltfBone, GltfError, SkinnedMesh, write_skinned_glb};
+use crate::io::gltf::GltfError;
 use crate::io::obj::{ObjError, encode_obj};
 use crate::io::ply::{PlyEncoding, PlyError, encode_cloud_ply, encode_mesh_ply};
 use crate::io::session::{Session, SessionError};
-use crate::measure::{MeasureError, Measurements, measure_body};
+use crate::measure::{MeasureError, Measurements};
 use crate::model::Model;
 use crate::model::encoding::EncodingError;
 use crate::model::statistical::ModelError;
@@ -55,6 +55,9 @@ use crate::register::{MergeReport, MultiviewOptions, RegisterError};
 use crate::render::RenderError;
 use crate::render::preview::{PreviewOptions, render_preview, write_preview_png};
 use crate::report::CaptureSummary;
+
+mod outputs;
+use outputs::measure_and_write;
 
 /// Errors of a replay or a fit-to-outputs run; each names what failed.
 #[derive(Debug, thiserror::Error)]
@@ -627,49 +630,6 @@ fn run(
     })
 }
 
-/// The measurements on the canonical body and the mesh, measurement and GLB
-/// files (in [`run`]'s order); the measurements' time (ms).
-fn measure_and_write(
-    model: &Model,
-    scan: &TriMesh,
-    canonical: &TriMesh,
-    out: &Path,
-) -> Result<(Measurements, Vec<PathBuf>, f64), ReplayError> {
-    let t = Instant::now();
-    let measurements = measure_body(canonical)?;
-    let measure_ms = ms(t);
-    let mut files = Vec::new();
-    let mut put = |name: &str, bytes: Vec<u8>| -> Result<(), ReplayError> {
-        let path = out.join(name);
-        write_file(&path, &bytes)?;
-        files.push(path);
-        Ok(())
-    };
-    put(
-        "body.ply",
-        encode_mesh_ply(scan, PlyEncoding::BinaryLittleEndian)?,
-    )?;
-    put("body.obj", encode_obj(scan).into_bytes())?;
-    put(
-        "body_canonical.ply",
-        encode_mesh_ply(canonical, PlyEncoding::BinaryLittleEndian)?,
-    )?;
-    put("body_canonical.obj", encode_obj(canonical).into_bytes())?;
-    put("measurements.json", measurements_json(&measurements)?)?;
-    let mut csv = Vec::new();
-    measurements
-        .write_csv(&mut csv)
-        .map_err(|source| ReplayError::Io {
-            path: out.join("measurements.csv"),
-            source,
-        })?;
-    put("measurements.csv", csv)?;
-    let glb = out.join("body.glb");
-    write_skinned_glb(&glb, &skinned_canonical(model, canonical)?)?;
-    files.push(glb);
-    Ok((measurements, files, measure_ms))
-}
-
 /// fit.json's `quality` block (the gate's report, `null` for a given cloud)
 /// and `missing_cameras` (ids of the cameras the merge went without).
 fn add_capture_notes(fit_json: &mut Value, quality: Option<&QualityReport>, missing: &[u16]) {
@@ -682,59 +642,6 @@ fn add_capture_notes(fit_json: &mut Value, quality: Option<&QualityReport>, miss
         );
         map.insert("missing_cameras".into(), json!(missing));
     }
-}
-
-/// The canonical body as a skinned mesh: its own instance skeleton (bone
-/// frames embedded in the mesh) as the bind pose, the model's skin weights.
-fn skinned_canonical(model: &Model, canonical: &TriMesh) -> Result<SkinnedMesh, ReplayError> {
-    let (embedding, weights) = model.rig().ok_or_else(|| ReplayError::Argument {
-        field: "model",
-        reason: "the model carries no skeleton".into(),
-    })?;
-    let skeleton = embedding.embed(&canonical.positions)?;
-    let bones = embedding
-        .bone_names
-        .iter()
-        .zip(&embedding.parents)
-        .zip(&skeleton.bone_to_world)
-        .map(|((name, parent), frame)| GltfBone {
-            name: name.clone(),
-            parent: parent.map(|p| p as usize),
-            bone_to_world: *frame,
-        })
-        .collect();
-    Ok(SkinnedMesh::new(canonical, bones, weights)?)
-}
-
-fn measurements_json(m: &Measurements) -> Result<Vec<u8>, ReplayError> {
-    let rows: Vec<Value> = m
-        .measurements
-        .iter()
-        .map(|x| {
-            json!({
-                "id": x.id,
-                "name": x.name,
-                "iso_8559_1": x.iso_8559_1,
-                "kind": x.kind,
-                "value_mm": round1(x.value_m * 1e3),
-                "max_allowable_error_mm": round1(x.max_allowable_error_m * 1e3),
-            })
-        })
-        .collect();
-    let v = json!({
-        "definitions_version": m.definitions_version,
-        "units": "mm",
-        "pose": "canonical",
-        "measurements": rows,
-    });
-    serde_json::to_vec_pretty(&v).map_err(|e| ReplayError::Io {
-        path: PathBuf::from("measurements.json"),
-        source: std::io::Error::other(e),
-    })
-}
-
-fn round1(x: f64) -> f64 {
-    (x * 10.0).round() / 10.0
 }
 
 /// Thresholds of the operator warnings: fewer than this fraction of the
