@@ -96,18 +96,21 @@ pub(super) fn print_summary(report: &BodyReport, out: &Path) {
     );
     if let Some(r) = &report.refined {
         println!(
-            "refined: surface moved {:.1} mm on average (at most {:.1} mm), {} iterations → body_refined.ply (measurements stay on the fit)",
+            "refined: surface moved {:.1} mm on average (at most {:.1} mm), {} iterations → body_refined.ply (not measured)",
             r.moved_mean * 1e3,
             r.moved_max * 1e3,
             r.iterations
         );
     }
     let t = &report.timings;
-    let refine_time = if report.refined.is_some() {
+    let mut refine_time = if report.refined.is_some() {
         format!(", refine {:.0} ms", t.refine_ms)
     } else {
         String::new()
     };
+    if report.detail.is_some() {
+        refine_time.push_str(&format!(", detail layer {:.0} ms", t.detail_ms));
+    }
     println!(
         "time: merge {:.0} ms, fit {:.0} ms{refine_time}, measurements {:.0} ms, outputs {:.0} ms, total {:.0} ms",
         t.merge_ms, t.fit_ms, t.measure_ms, t.outputs_ms, t.total_ms

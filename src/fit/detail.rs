@@ -34,8 +34,8 @@
 //!
 //! Unseen regions (soles, armpits, the crotch, the top of the head at low
 //! resolution) have no data term: the smoothness terms carry the seen
-//! displacement a few vertices into them and ε brings them back onto the
-//! model beyond. Per vertex, the layer records its coverage: the distance
+//! displacement into them and ε brings them back onto the model beyond, over
+//! about ten edges (docs/fit.md, "Where the seen displacement ends"). Per vertex, the layer records its coverage: the distance
 //! from the detailed vertex to the nearest scan point and whether that is
 //! within [`DetailOptions::covered_m`].
 //!
@@ -70,7 +70,7 @@ use std::time::Instant;
 pub enum DetailError {
     /// The scan-pose and canonical bodies differ in topology.
     #[error(
-        "detail layer input `canonical_mesh`: {found} vertices / {found_tris} triangles, expected the fitted body's {expected} / {expected_tris}"
+        "detail layer input `canonical_mesh`: {found} vertices / {found_tris} triangles, expected the fitted body's {expected} / {expected_tris} (the same triangles)"
     )]
     Topology {
         /// The fitted scan-pose body's vertex count.
@@ -353,6 +353,16 @@ fn smoothness(nb: &[Vec<u32>], options: &DetailOptions) -> Result<Smoothness, De
     })
 }
 
+/// The merged scan as the data term reads it.
+struct Scan<'a> {
+    /// The cloud (booth world, m).
+    cloud: &'a PointCloud,
+    /// Its unit normals, when trusted (same length as the positions).
+    normals: Option<&'a [Vec3]>,
+    /// A k-d tree over its finite points.
+    tree: &'a KdTree,
+}
+
 /// One correspondence's linearised residual: `(a, r, w)` of `w (a d − r)²`.
 type Pair = (f64, f64, f64);
 
@@ -361,22 +371,20 @@ fn data_term(
     base: &[Vec3],
     normals: &[Vec3],
     displacement: &[f32],
-    cloud: &PointCloud,
-    scan_tree: &KdTree,
+    scan: &Scan<'_>,
     max_distance: f32,
     options: &DetailOptions,
 ) -> (Vec<f64>, Vec<f64>) {
+    let (cloud, point_normals, scan_tree) = (scan.cloud, scan.normals, scan.tree);
     let n = base.len();
     let current: Vec<Vec3> = (0..n)
         .map(|i| base[i] + displacement[i] * normals[i])
         .collect();
     let point_normal = |j: usize, fallback: Vec3| -> Vec3 {
-        cloud
-            .normals
-            .as_ref()
+        point_normals
             .and_then(|ns| ns.get(j))
             .copied()
-            .filter(|m| m.is_finite() && m.length_squared() > 0.5)
+            .filter(|m| *m != Vec3::ZERO)
             .unwrap_or(fallback)
     };
     let sigma2 = options.kernel_m * options.kernel_m;
@@ -415,8 +423,14 @@ fn data_term(
             rhs[i] += w * a * r;
         }
     }
-    // Scan → model: every scan point's nearest vertex.
-    let vertex_tree = KdTree::build(&current);
+    // Scan → model: every scan point's nearest vertex that has a normal
+    // (the tree leaves the others out as non-finite).
+    let with_normal: Vec<Vec3> = current
+        .iter()
+        .zip(normals)
+        .map(|(x, n)| if *n == Vec3::ZERO { Vec3::NAN } else { *x })
+        .collect();
+    let vertex_tree = KdTree::build(&with_normal);
     let backward: Vec<Option<(usize, Pair)>> = cloud
         .positions
         .par_iter()
@@ -439,33 +453,46 @@ fn data_term(
     (diag, rhs)
 }
 
-/// Halves the displacement on the vertices of every triangle the
-/// displacement turns over (against the model's triangle normal), until none
-/// is; the vertices shrunk.
-fn unflip(base: &[Vec3], normals: &[Vec3], triangles: &[[u32; 3]], d: &mut [f32]) -> usize {
-    let face = |p: &[Vec3], t: &[u32; 3]| {
-        let [a, b, c] = t.map(|i| p[i as usize]);
+/// Halves the displacement of every vertex of a triangle the displacement
+/// turns over (against the undisplaced triangle's normal) in either pose —
+/// the scan pose (`base`, `normals`) or the canonical pose (`canonical`,
+/// `canonical_normals`) — once per pass, until no triangle is turned (at
+/// most 40 passes, after which the displacement of the vertices still on a
+/// turned triangle is zeroed, which restores the model's triangle). Returns
+/// the vertices shrunk.
+fn unflip(poses: [(&[Vec3], &[Vec3]); 2], triangles: &[[u32; 3]], d: &mut [f32]) -> usize {
+    let face = |p: &dyn Fn(usize) -> Vec3, t: &[u32; 3]| {
+        let [a, b, c] = t.map(|i| p(i as usize));
         (b - a).cross(c - a)
     };
     let mut shrunk = vec![false; d.len()];
-    for _ in 0..30 {
-        let current: Vec<Vec3> = (0..d.len()).map(|i| base[i] + d[i] * normals[i]).collect();
-        let mut any = false;
-        for t in triangles {
-            let before = face(base, t);
-            if before.length_squared() == 0.0 {
-                continue;
-            }
-            if face(&current, t).dot(before) <= 0.0 {
-                any = true;
-                for &i in t {
-                    d[i as usize] *= 0.5;
-                    shrunk[i as usize] = true;
+    let turned = |d: &[f32]| -> Vec<bool> {
+        let mut mark = vec![false; d.len()];
+        for (base, normals) in poses {
+            for t in triangles {
+                let before = face(&|i| base[i], t);
+                if before.length_squared() == 0.0 {
+                    continue;
+                }
+                if face(&|i| base[i] + d[i] * normals[i], t).dot(before) <= 0.0 {
+                    for &i in t {
+                        mark[i as usize] = true;
+                    }
                 }
             }
         }
-        if !any {
+        mark
+    };
+    for pass in 0..=40 {
+        let mark = turned(d);
+        if !mark.iter().any(|m| *m) {
             break;
+        }
+        for (i, m) in mark.iter().enumerate() {
+            if *m {
+                d[i] = if pass == 40 { 0.0 } else { 0.5 * d[i] };
+                shrunk[i] = true;
+            }
         }
     }
     shrunk.iter().filter(|s| **s).count()
@@ -484,9 +511,7 @@ pub fn detail(
     let started = Instant::now();
     options.validate()?;
     let n = scan_mesh.positions.len();
-    if canonical_mesh.positions.len() != n
-        || canonical_mesh.triangles.len() != scan_mesh.triangles.len()
-    {
+    if canonical_mesh.positions.len() != n || canonical_mesh.triangles != scan_mesh.triangles {
         return Err(DetailError::Topology {
             expected: n,
             expected_tris: scan_mesh.triangles.len(),
@@ -508,6 +533,24 @@ pub fn detail(
     // Non-finite points are no evidence: the scan's tree leaves them out
     // and the scan → model pass skips them.
     let scan_tree = KdTree::build(&cloud.positions);
+    // The scan's normals, made unit length; a list of another length than
+    // the positions is not trusted at all (the vertex normals stand in), a
+    // zero or non-finite normal only for its point.
+    let point_normals: Option<Vec<Vec3>> = cloud
+        .normals
+        .as_ref()
+        .filter(|ns| ns.len() == cloud.positions.len())
+        .map(|ns| {
+            ns.iter()
+                .map(|m| {
+                    if m.is_finite() {
+                        m.normalize_or_zero()
+                    } else {
+                        Vec3::ZERO
+                    }
+                })
+                .collect()
+        });
     // Per vertex: the distance to the nearest scan point (coverage) and the
     // point-to-plane distance to it along the point's normal (the residual;
     // the vertex normal when the cloud has none).
@@ -516,12 +559,11 @@ pub fn detail(
             .zip(vertex_normals.par_iter())
             .map(|(x, n)| match scan_tree.nearest(*x) {
                 Some(nb) => {
-                    let m = cloud
-                        .normals
-                        .as_ref()
+                    let m = point_normals
+                        .as_deref()
                         .and_then(|ns| ns.get(nb.index))
                         .copied()
-                        .filter(|m| m.is_finite() && m.length_squared() > 0.5)
+                        .filter(|m| *m != Vec3::ZERO)
                         .unwrap_or(*n);
                     let along = m.dot(*x - cloud.positions[nb.index]).abs();
                     (nb.dist_sq.sqrt(), along)
@@ -553,8 +595,18 @@ pub fn detail(
     let mut iterations = 0;
     if !scan_tree.is_empty() {
         for &max_distance in &options.iterations {
-            let (w, mut rhs) =
-                data_term(base, &normals, &d, cloud, &scan_tree, max_distance, options);
+            let (w, mut rhs) = data_term(
+                base,
+                &normals,
+                &d,
+                &Scan {
+                    cloud,
+                    normals: point_normals.as_deref(),
+                    tree: &scan_tree,
+                },
+                max_distance,
+                options,
+            );
             let mut values = smooth.values.clone();
             for (i, wi) in w.iter().enumerate() {
                 values[smooth.diagonal[i]] += wi;
@@ -588,7 +640,15 @@ pub fn detail(
             iterations += 1;
         }
     }
-    let shrunk = unflip(base, &normals, &scan_mesh.triangles, &mut d);
+    let canonical_normals = canonical_mesh.vertex_normals();
+    let shrunk = unflip(
+        [
+            (base, &normals),
+            (&canonical_mesh.positions, &canonical_normals),
+        ],
+        &scan_mesh.triangles,
+        &mut d,
+    );
 
     let displaced = |mesh: &TriMesh, normals: &[Vec3]| TriMesh {
         positions: (0..n)
@@ -599,7 +659,6 @@ pub fn detail(
         triangles: mesh.triangles.clone(),
     };
     let detailed = displaced(scan_mesh, &normals);
-    let canonical_normals = canonical_mesh.vertex_normals();
     let canonical = displaced(canonical_mesh, &canonical_normals);
     let after = nearest(&detailed.positions, &normals);
 
@@ -749,7 +808,7 @@ mod tests {
         // displacement fades (the membrane's reach is sqrt(α/ε) ≈ 6 edges,
         // 13 mm each on this sphere; the bending term carries it further)
         // and the far cap, 9-11 rings from the scan's edge, keeps less than
-        // 60 % of it (measured 2026-12-22: 3.8 mm just below the edge, 2.2 mm
+        // 70 % of it (measured 2026-12-22: 3.8 mm just below the edge, 2.2 mm
         // on the far cap; a long reach, docs/fit.md).
         let model = sphere(0.10, 24, 48);
         let mut cloud = sphere_cloud(0.105, 20_000);
@@ -826,6 +885,13 @@ mod tests {
         broken.triangles[3] = [0, 1, 9999];
         let e = detail(&broken, &broken, &cloud, &DetailOptions::default()).unwrap_err();
         assert!(e.to_string().contains("triangles[3]"), "{e}");
+        // Normals of another length than the positions are not trusted: the
+        // vertex normals stand in and the layer still follows the scan.
+        let mut short = sphere_cloud(0.11, 5_000);
+        short.normals.as_mut().unwrap().truncate(100);
+        let out = detail(&model, &model, &short, &DetailOptions::default()).unwrap();
+        let mean = out.displacement.iter().sum::<f32>() / out.displacement.len() as f32;
+        assert!((mean - 0.01).abs() < 0.002, "mean displacement {mean} m");
         // An empty cloud and NaN points are no evidence: the body stays.
         let empty = PointCloud {
             positions: vec![Vec3::NAN; 3],

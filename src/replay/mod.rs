@@ -1,6 +1,7 @@
 //! The booth's main job end to end: a recorded session (or a
-//! merged cloud from elsewhere) → multi-view merge → model fit → body
-//! measurements → the output folder an operator and a customer use.
+//! merged cloud from elsewhere) → multi-view merge → model fit → detail
+//! layer → body measurements → the output folder an operator and a
+//! customer use.
 //!
 //! ```text
 //! OUT/                       0700 (customer data)
@@ -10,9 +11,9 @@
 //!   body_model.ply           the model fit alone, scan pose (the detail layer's base)
 //!   body_model_canonical.ply … and in the canonical pose
 //!   body.glb                 glTF 2.0: canonical body, skeleton, inverse bind matrices, skin weights
-//!   fit.json                 coefficients β (σ), pose, residuals (mm), stages, timings, versions
+//!   fit.json                 coefficients β (σ), pose, residuals of the model fit (mm), the detail layer, stages, timings, versions
 //!   measurements.json/.csv   the measurement set (mm), docs/measurements.md
-//!   preview.png              front / side / back of the fit, scan points coloured by distance
+//!   preview.png              front / side / back of the detailed body, scan points coloured by distance
 //!   body_refined.ply/.obj    with `--refine`: the fit refined by LARAP (scan pose, world m)
 //!   body_refined_canonical.ply  … and in the canonical pose (unprojected features)
 //!   report.html              the operator's / customer's page (crate::report), self-contained
@@ -36,7 +37,7 @@ use serde_json::{Value, json};
 
 use crate::depth::ProcessOptions;
 use crate::error::{Classify, ErrorClass, classify_io};
-use crate::fit::detail::{Detail, DetailError, DetailOptions, detail};
+use crate::fit::detail::{Detail, DetailOptions, detail};
 use crate::fit::refine::{RefineError, RefineOptions, Refined, refine};
 use crate::fit::{FitError, FitModel, FitOptions, FitResult, fit_body};
 use crate::geom::PointCloud;
@@ -77,9 +78,6 @@ pub enum ReplayError {
     /// The optional refinement failed.
     #[error(transparent)]
     Refine(#[from] RefineError),
-    /// The detail layer failed.
-    #[error(transparent)]
-    Detail(#[from] DetailError),
     /// The skeleton of the fitted body could not be embedded.
     #[error(transparent)]
     Encoding(#[from] EncodingError),
@@ -125,7 +123,6 @@ impl Classify for ReplayError {
             ReplayError::Model(e) => e.class(),
             ReplayError::Fit(e) => e.class(),
             ReplayError::Refine(e) => e.class(),
-            ReplayError::Detail(e) => e.class(),
             ReplayError::Encoding(e) => e.class(),
             ReplayError::Measure(e) => e.class(),
             ReplayError::Gltf(e) => e.class(),
@@ -165,7 +162,7 @@ pub struct ReplayOptions {
     /// The optional non-rigid refinement after the fit (`--refine`,
     /// [`crate::fit::refine`]): `Some` writes `body_refined.ply` / `.obj`
     /// and `body_refined_canonical.ply` beside the fitted body; the
-    /// measurements stay on the model fit (docs/fit.md "Refinement").
+    /// measurements are not taken on it (docs/fit.md "Refinement").
     pub refine: Option<RefineOptions>,
     /// The detail layer after the fit ([`crate::fit::detail`]): `Some`
     /// (the default) makes the body files and the measurements the
@@ -205,7 +202,8 @@ pub struct Timings {
     /// The measurements (they run beside the preview).
     pub measure_ms: f64,
     /// Writing every output file (preview and GLB included): the wall time
-    /// from the fit's end to the last file, less `measure_ms`.
+    /// from the end of the fit (and the detail layer) to the last file, less
+    /// `measure_ms`.
     pub outputs_ms: f64,
     /// Everything.
     pub total_ms: f64,
@@ -488,8 +486,19 @@ fn run(
     };
     let refine_ms = if refined.is_some() { ms(t) } else { 0.0 };
     let t = Instant::now();
+    // A detail layer that cannot run is no reason to lose the fit: the body
+    // files and measurements fall back to the model fit, with a warning.
+    let mut detail_warning = None;
     let detailed = match &options.detail {
-        Some(o) => Some(detail(&fit.scan_mesh, &fit.canonical_mesh, cloud, o)?),
+        Some(o) => match detail(&fit.scan_mesh, &fit.canonical_mesh, cloud, o) {
+            Ok(d) => Some(d),
+            Err(e) => {
+                detail_warning = Some(format!(
+                    "the detail layer could not run ({e}): the body files and measurements are the model fit's"
+                ));
+                None
+            }
+        },
         None => None,
     };
     let detail_ms = if detailed.is_some() { ms(t) } else { 0.0 };
@@ -555,6 +564,7 @@ fn run(
     }
     let mut warnings = notes.warnings;
     warnings.extend(self::warnings(&fit));
+    warnings.extend(detail_warning);
     let mut timings = Timings {
         merge_ms,
         fit_ms,
@@ -791,8 +801,11 @@ fn write_report(
     if parts.merge.is_some() {
         processing.push(("reading and merging the views", t.merge_ms));
     }
+    processing.push(("model fit", t.fit_ms));
+    if t.detail_ms > 0.0 {
+        processing.push(("detail layer", t.detail_ms));
+    }
     processing.extend([
-        ("model fit", t.fit_ms),
         ("measurements", t.measure_ms),
         ("writing the outputs", t.outputs_ms),
         ("total", t.total_ms),

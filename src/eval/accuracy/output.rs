@@ -205,8 +205,13 @@ pub fn summary_markdown(run: &AccuracyRun) -> String {
             over(&s.covered_to_truth_mean_mm),
         ),
         (
-            "share of vertices > 1 mm worse than the model fit",
-            over(&s.worse_than_model_share),
+            "share of vertices > 1 mm worse than the model fit (%)",
+            over(&OverPeople {
+                mean: 100.0 * s.worse_than_model_share.mean,
+                median: 100.0 * s.worse_than_model_share.median,
+                worst: 100.0 * s.worse_than_model_share.worst,
+                n: s.worse_than_model_share.n,
+            }),
         ),
         (
             "model fit alone: per-vertex mean (mm)",

@@ -26,7 +26,13 @@
 //!   taking the truth's trunk vertices onto the fitted body's (scan pose), in
 //!   degrees (−180…180]; a fit back to front reads about 180;
 //! - a **flip**: facing error above [`FLIP_FACING_DEG`] or per-vertex mean above
-//!   [`FLIP_VERTEX_MM`].
+//!   [`FLIP_VERTEX_MM`];
+//! - the **detail layer** against its base: the figures above are of the
+//!   replay's body files (the detailed body when the layer ran); the model fit
+//!   alone is scored too (`model_vertex`, `model_canonical`,
+//!   `model_measurements`), with the covered vertices' distance to the
+//!   truth's surface and the share of vertices more than 1 mm worse than the
+//!   model fit's.
 //!
 //! Units: millimetres and degrees in the score (the field names say so).
 
@@ -47,8 +53,11 @@ pub const FLIP_FACING_DEG: f64 = 45.0;
 /// A per-vertex mean above this (mm) is a flip.
 pub const FLIP_VERTEX_MM: f64 = 100.0;
 /// A vertex of the detailed body within this distance of a scan point (m)
-/// counts as covered by the scan (`covered_to_truth_surface`).
-pub const COVERED_M: f32 = 0.006;
+/// counts as covered by the scan (`covered_to_truth_surface`): the detail
+/// layer's own default.
+pub fn covered_m() -> f32 {
+    crate::fit::detail::DetailOptions::default().covered_m
+}
 
 /// Mean, 95th percentile and maximum of a set of distances (mm).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
@@ -147,7 +156,7 @@ pub struct FitScore {
     pub model_canonical: Spread,
     /// The model fit's measurements against the truth's rest body.
     pub model_measurements: Vec<MeasurementScore>,
-    /// The detailed vertices the scan covers (within [`COVERED_M`] of a scan
+    /// The detailed vertices the scan covers (within [`covered_m`] of a scan
     /// point) to the truth's surface; zeros without a detail layer.
     pub covered_to_truth_surface: Spread,
     /// Share of vertices where the body is more than 1 mm further from the
@@ -294,11 +303,12 @@ pub fn score_fit(report: &BodyReport, truth: &Truth<'_>, trunk: &[usize]) -> Fit
             .unwrap_or_default(),
         None => measurement_scores(&truth.rest_measurements, &report.measurements),
     };
+    let covered = covered_m();
     let covered: Vec<f64> = match &report.detail {
         Some(d) => to_truth
             .iter()
             .enumerate()
-            .filter(|(i, _)| d.coverage_m.get(*i).is_some_and(|c| *c <= COVERED_M))
+            .filter(|(i, _)| d.coverage_m.get(*i).is_some_and(|c| *c <= covered))
             .map(|(_, e)| *e)
             .collect(),
         None => Vec::new(),
