@@ -5,7 +5,7 @@
 //! - [`raster`] z-buffers triangle meshes into depth images;
 //! - [`sensor`] applies the rig's sensor models (noise, quantisation,
 //!   dropout, flying pixels) with a seed; [`frames`] draws it anew for
-//!   every frame of the simulated rig;
+//!   every frame of the simulated rig, from the tables of [`frame_tables`];
 //! - [`people`] makes posed synthetic adults (ground truth posed by the
 //!   163-bone rig with DQS);
 //! - [`scan`] records them as sessions with the ground truth beside them;
@@ -18,6 +18,7 @@
 pub mod analytic;
 pub mod evaluation;
 pub mod fixtures;
+pub mod frame_tables;
 pub mod frames;
 pub mod people;
 pub mod raster;

@@ -51,7 +51,7 @@
 //! views, as it does in a real booth.
 
 use super::analytic::AnalyticView;
-use super::frames::FrameTables;
+use super::frame_tables::FrameTables;
 use super::raster::{
     NO_TRIANGLE, RenderedView, SynthError, check_intrinsics, depth_to_raw, render_depth,
 };
