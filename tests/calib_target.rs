@@ -447,10 +447,10 @@ fn explore_floor_steps() {
 #[test]
 fn the_ball_capture_guides_the_operator_and_reasks_unseen_shots() {
     use scanbooth::acquire::ball::{BallHandle, BallRigOptions, SimulatedBallRig};
+    use scanbooth::acquire::operator::SimulatedOperator;
     use scanbooth::acquire::{FrameSource, SystemClock};
     use scanbooth::calib::target::capture::{BallCaptureOptions, BallSession, capture_ball};
     use scanbooth::io::session::Session;
-    use scanbooth::synth::target::SimulatedOperator;
     use std::time::Duration;
     let rig = builtin("booth6-320x240").unwrap().rig();
     let handle = BallHandle::default();

@@ -3,7 +3,7 @@
 //! `scanbooth capture --target ball` without cameras.
 //!
 //! The ball lives behind a [`BallHandle`] shared by the streams and the
-//! operator ([`crate::synth::target::SimulatedOperator`]): setting it bumps
+//! operator ([`super::operator::SimulatedOperator`]): setting it bumps
 //! a version. Each stream paces frame slot `k` at `start + k/fps` on its
 //! [`Clock`] (`start`: its first poll); when a slot is due it renders its
 //! view if the version changed since its last render

@@ -8,7 +8,7 @@
 //!   faults (stalls, disconnects, dropped frames);
 //! - **live** (`live`, feature `live`): V4L2 depth nodes (`Z16 ` / `Y16 `);
 //! - **simulated ball rig** (`ball`): the calibration ball where the
-//!   simulated operator holds it, for `capture --target ball`.
+//!   simulated operator (`operator`) holds it, for `capture --target ball`.
 //!
 //! A [`FrameSource`] hands out one [`CameraStream`] per camera. The pipeline
 //! runs each stream in its own thread, calling [`CameraStream::poll`] in a
@@ -23,6 +23,7 @@ pub mod assembly;
 pub mod ball;
 pub mod clock;
 pub mod live;
+pub mod operator;
 pub mod replay;
 pub mod simulated;
 

@@ -6,6 +6,7 @@
 use super::{CliError, print_json};
 use scanbooth::ErrorClass;
 use scanbooth::acquire::ball::{BallHandle, BallRigOptions, SimulatedBallRig};
+use scanbooth::acquire::operator::SimulatedOperator;
 use scanbooth::acquire::{CameraStream, FrameSource, SystemClock};
 use scanbooth::calib::builtin::resolve_rig;
 use scanbooth::calib::target::capture::{
@@ -19,8 +20,7 @@ use scanbooth::calib::target::{
 use scanbooth::calib::{ExtrinsicError, Rig};
 use scanbooth::synth::sensor::perturb_rig;
 use scanbooth::synth::target::{
-    Corruption, SimulatedOperator, TargetSessionOptions, held_at, write_target_session,
-    write_target_truth,
+    Corruption, TargetSessionOptions, held_at, write_target_session, write_target_truth,
 };
 use std::io::BufRead;
 use std::path::Path;

@@ -23,7 +23,7 @@
 //!
 //! The streams are any [`CameraStream`]s: the live V4L2 cameras (feature
 //! `live`), a replay, or the simulated ball rig
-//! ([`crate::synth::target::SimulatedBallRig`]). A camera whose stream fails
+//! ([`crate::acquire::ball::SimulatedBallRig`]). A camera whose stream fails
 //! is left out of the following shots and named in the report.
 //!
 //! Written beside the frames: `SESSION/outputs/target-capture.json`, the plan
