@@ -35,114 +35,27 @@ use std::time::Instant;
 use serde_json::{Value, json};
 
 use crate::depth::ProcessOptions;
-use crate::error::{Classify, ErrorClass, classify_io};
-use crate::fit::detail::{Detail, DetailError, DetailOptions, detail};
-use crate::fit::refine::{RefineError, RefineOptions, Refined, refine};
-use crate::fit::{FitError, FitModel, FitOptions, FitResult, fit_body};
+use crate::fit::detail::{Detail, DetailOptions, detail};
+use crate::fit::refine::{RefineOptions, Refined, refine};
+use crate::fit::{FitModel, FitOptions, FitResult, fit_body};
 use crate::geom::PointCloud;
-use crate::io::atomic::{create_private_dir, write_atomic};
-use crate::io::gltf::GltfError;
-use crate::io::obj::{ObjError, encode_obj};
-use crate::io::ply::{PlyEncoding, PlyError, encode_cloud_ply, encode_mesh_ply};
-use crate::io::session::{Session, SessionError};
-use crate::measure::{MeasureError, Measurements};
+use crate::io::obj::encode_obj;
+use crate::io::ply::{PlyEncoding, encode_cloud_ply, encode_mesh_ply};
+use crate::io::session::Session;
+use crate::measure::Measurements;
 use crate::model::Model;
-use crate::model::encoding::EncodingError;
-use crate::model::statistical::ModelError;
 use crate::quality::{QualityOptions, QualityReport, check_session_shot};
 use crate::register::multiview::{PartialMerge, merge_session_available};
-use crate::register::{MergeReport, MultiviewOptions, RegisterError};
-use crate::render::RenderError;
+use crate::register::{MergeReport, MultiviewOptions};
 use crate::render::preview::{PreviewOptions, render_preview, write_preview_png};
 use crate::report::CaptureSummary;
 
+mod error;
+mod files;
 mod outputs;
+pub use error::ReplayError;
+use files::{ensure_out, ms, write_file};
 use outputs::measure_and_write;
-
-/// Errors of a replay or a fit-to-outputs run; each names what failed.
-#[derive(Debug, thiserror::Error)]
-pub enum ReplayError {
-    /// The session could not be opened or read.
-    #[error(transparent)]
-    Session(#[from] SessionError),
-    /// Processing or merging the views failed.
-    #[error(transparent)]
-    Merge(#[from] RegisterError),
-    /// The model is not usable (not a local-encoding model, corrupt).
-    #[error(transparent)]
-    Model(#[from] ModelError),
-    /// The fit failed.
-    #[error(transparent)]
-    Fit(#[from] FitError),
-    /// The optional refinement failed.
-    #[error(transparent)]
-    Refine(#[from] RefineError),
-    /// The detail layer failed.
-    #[error(transparent)]
-    Detail(#[from] DetailError),
-    /// The skeleton of the fitted body could not be embedded.
-    #[error(transparent)]
-    Encoding(#[from] EncodingError),
-    /// A measurement could not be taken on the fitted body.
-    #[error(transparent)]
-    Measure(#[from] MeasureError),
-    /// Writing the GLB failed.
-    #[error(transparent)]
-    Gltf(#[from] GltfError),
-    /// Rendering the preview failed.
-    #[error(transparent)]
-    Render(#[from] RenderError),
-    /// Encoding a PLY failed.
-    #[error(transparent)]
-    Ply(#[from] PlyError),
-    /// Encoding an OBJ failed.
-    #[error(transparent)]
-    Obj(#[from] ObjError),
-    /// Writing an output file or creating the folder failed.
-    #[error("{}: {source}", path.display())]
-    Io {
-        /// The file or folder.
-        path: PathBuf,
-        /// The underlying error.
-        #[source]
-        source: std::io::Error,
-    },
-    /// An argument is out of range.
-    #[error("{field}: {reason}")]
-    Argument {
-        /// The option (`shot`, `model`).
-        field: &'static str,
-        /// What was expected.
-        reason: String,
-    },
-}
-
-impl Classify for ReplayError {
-    fn class(&self) -> ErrorClass {
-        match self {
-            ReplayError::Session(e) => e.class(),
-            ReplayError::Merge(e) => e.class(),
-            ReplayError::Model(e) => e.class(),
-            ReplayError::Fit(e) => e.class(),
-            ReplayError::Refine(e) => e.class(),
-            ReplayError::Detail(e) => e.class(),
-            ReplayError::Encoding(e) => e.class(),
-            ReplayError::Measure(e) => e.class(),
-            ReplayError::Gltf(e) => e.class(),
-            ReplayError::Render(e) => e.class(),
-            ReplayError::Ply(e) => e.class(),
-            ReplayError::Obj(e) => e.class(),
-            ReplayError::Io { source, .. } => match classify_io(source) {
-                // An output folder we cannot write is a runtime failure.
-                ErrorClass::BadInput if source.kind() != std::io::ErrorKind::AlreadyExists => {
-                    ErrorClass::Runtime
-                }
-                c => c,
-            },
-            ReplayError::Argument { .. } => ErrorClass::BadInput,
-        }
-    }
-}
 
 /// Settings of a replay (default: shot 0, the rig's first camera fixed,
 /// every stage's defaults, the detail layer on).
@@ -424,35 +337,6 @@ fn quality_notes(
             .warnings
             .push(format!("quality gate not run on shot {shot}: {e}")),
     }
-}
-
-fn ms(since: Instant) -> f64 {
-    since.elapsed().as_secs_f64() * 1e3
-}
-
-fn ensure_out(out: &Path) -> Result<(), ReplayError> {
-    if out.is_dir() {
-        return Ok(());
-    }
-    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty())
-        && !parent.is_dir()
-    {
-        std::fs::create_dir_all(parent).map_err(|source| ReplayError::Io {
-            path: parent.to_path_buf(),
-            source,
-        })?;
-    }
-    create_private_dir(out).map_err(|source| ReplayError::Io {
-        path: out.to_path_buf(),
-        source,
-    })
-}
-
-fn write_file(path: &Path, bytes: &[u8]) -> Result<(), ReplayError> {
-    write_atomic(path, bytes).map_err(|source| ReplayError::Io {
-        path: path.to_path_buf(),
-        source,
-    })
 }
 
 #[allow(clippy::too_many_arguments)]

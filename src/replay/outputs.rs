@@ -9,7 +9,8 @@ use std::time::Instant;
 
 use serde_json::{Value, json};
 
-use super::{ReplayError, ms, write_file};
+use super::error::ReplayError;
+use super::files::{ms, write_file};
 use crate::geom::TriMesh;
 use crate::io::gltf::{GltfBone, SkinnedMesh, write_skinned_glb};
 use crate::io::obj::encode_obj;
