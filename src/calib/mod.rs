@@ -38,11 +38,19 @@ mod validate;
 
 pub use error::{CalibError, CalibProblem, ProblemKind};
 pub use target::record::{CalibrationTarget, TargetCalibration, TargetCameraRecord};
-pub use validate::{RIG_FORMAT_VERSION, RIG_FORMAT_VERSION_TARGET};
 
 use crate::geom::RigidTransform;
 use glam::DMat3;
 use serde::{Deserialize, Serialize};
+
+/// The rig-file format version of a rig without target fields: what the
+/// built-in rigs and every rig without `target` / `target_calibration` are
+/// written as (so their files are byte for byte what they were).
+pub const RIG_FORMAT_VERSION: u32 = 1;
+/// The newest rig-file format version this code reads and writes: version 1
+/// plus the optional `target` and `target_calibration` fields. A rig that
+/// has either must say version 2; a version-1 file keeps loading.
+pub const RIG_FORMAT_VERSION_TARGET: u32 = 2;
 
 /// A whole rig: the booth volume, the floor and every camera.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -2,19 +2,13 @@
 //! [`CalibProblem`] per broken rule and field, all problems at once.
 
 use super::target::record::{MAX_BALL_DIAMETER_M, MIN_BALL_DIAMETER_M};
-use super::{BoothVolume, CalibProblem, Camera, Floor, ProblemKind, Rig, SensorModel};
+use super::{
+    BoothVolume, CalibProblem, Camera, Floor, ProblemKind, RIG_FORMAT_VERSION,
+    RIG_FORMAT_VERSION_TARGET, Rig, SensorModel,
+};
 use crate::geom::RigidTransform;
 use glam::DVec3;
 use std::collections::HashMap;
-
-/// The rig-file format version of a rig without target fields: what the
-/// built-in rigs and every rig without `target` / `target_calibration` are
-/// written as (so their files are byte for byte what they were).
-pub const RIG_FORMAT_VERSION: u32 = 1;
-/// The newest rig-file format version this code reads and writes: version 1
-/// plus the optional `target` and `target_calibration` fields. A rig that
-/// has either must say version 2; a version-1 file keeps loading.
-pub const RIG_FORMAT_VERSION_TARGET: u32 = 2;
 
 /// Collects problems; `camera` and a field prefix are set per camera.
 struct Problems {
