@@ -40,7 +40,9 @@ fn refinement_brings_the_demo_fit_closer_to_the_truth_without_folds() {
     let session = root().join("fixtures/sessions/demo");
     let model = Model::embedded_default().unwrap();
     replay_session(&session, model, &out, &ReplayOptions::default()).unwrap();
-    let fitted = read_ply(&out.join("body.ply")).unwrap().into_mesh();
+    // The refinement starts from the model fit (as `--refine` does), not from
+    // the detailed body that body.ply holds.
+    let fitted = read_ply(&out.join("body_model.ply")).unwrap().into_mesh();
     let scan = read_ply(&out.join("merged.ply")).unwrap().cloud;
     let truth = read_ply(&session.join("ground_truth/body.ply"))
         .unwrap()

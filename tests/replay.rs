@@ -188,14 +188,15 @@ fn replay_of_the_demo_session_writes_every_output_and_fits_the_body() {
     }
     let (same, _) = per_vertex_mm(&out.join("body.ply"), &out2.join("body.ply"));
     assert!(same < 0.1, "{same} mm");
-    // The refinement: closer to the truth than the fit (measured 3.71 →
-    // 3.18 mm mean), a small move (0.99 mm mean), reported in fit.json.
+    // The refinement of the model fit: closer to the truth than the model
+    // fit it starts from (body_model.ply; measured 3.71 → 3.18 mm mean), a
+    // small move (0.99 mm mean), reported in fit.json.
     let (refined, _) = per_vertex_mm(
         &out2.join("body_refined.ply"),
         &root().join("fixtures/sessions/demo/ground_truth/body.ply"),
     );
     let (fitted, _) = per_vertex_mm(
-        &out2.join("body.ply"),
+        &out2.join("body_model.ply"),
         &root().join("fixtures/sessions/demo/ground_truth/body.ply"),
     );
     assert!(
