@@ -36,6 +36,10 @@ pub enum Inspection {
         attributes: Vec<&'static str>,
         /// Bounds of the vertices (m).
         bounds: Option<Aabb>,
+        /// For a point cloud (no triangles): what `scanbooth fit` would say
+        /// of it as a booth scan (units, frame, normals; each with its fix,
+        /// [`crate::intake`]). Empty for a mesh or a sound scan.
+        as_booth_scan: Vec<String>,
     },
     /// A Wavefront OBJ mesh.
     Obj {
@@ -279,6 +283,14 @@ fn inspect_ply(path: &Path) -> Result<Inspection, InspectError> {
         polygons_triangulated: data.polygons_triangulated,
         attributes,
         bounds: data.cloud.bounds(),
+        as_booth_scan: if data.triangles.is_empty() {
+            crate::intake::check_cloud(&data.cloud)
+                .iter()
+                .map(crate::intake::CloudProblem::message)
+                .collect()
+        } else {
+            Vec::new()
+        },
     })
 }
 

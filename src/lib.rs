@@ -39,6 +39,7 @@ pub mod fit;
 pub mod geom;
 pub mod health;
 pub mod inspect;
+pub mod intake;
 pub mod io;
 pub mod measure;
 pub mod model;

@@ -68,6 +68,42 @@ property float y\nproperty float z\n";
 
 type Trigger = fn(&Path) -> Output;
 
+/// An ASCII PLY of a 1.7 m column standing on y = 0, elliptic in cross-section
+/// and widening from 0.2 m at the floor to 0.4 m at the top (so its head end
+/// is known), its points scaled by `scale` and moved by `place`; normals
+/// only when `scale` is 1 (a cloud in metres from a tool that exports them).
+fn column_ply(scale: f32, place: fn([f32; 3]) -> [f32; 3]) -> String {
+    let normals = scale == 1.0;
+    let mut rows = Vec::new();
+    for i in 0..120 {
+        let y = (i as f32 + 0.5) / 120.0 * 1.7;
+        let half = 0.10 + 0.10 * y / 1.7;
+        for k in 0..40 {
+            let a = std::f32::consts::TAU * k as f32 / 40.0;
+            let p = place([half * a.cos(), y, 0.7 * half * a.sin()]).map(|v| v * scale);
+            let o = place([0.0, 0.0, 0.0]);
+            let q = place([a.cos(), 0.0, a.sin()]);
+            let n = [q[0] - o[0], q[1] - o[1], q[2] - o[2]];
+            rows.push(if normals {
+                format!("{} {} {} {} {} {}", p[0], p[1], p[2], n[0], n[1], n[2])
+            } else {
+                format!("{} {} {}", p[0], p[1], p[2])
+            });
+        }
+    }
+    let mut t = format!(
+        "ply\nformat ascii 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\n",
+        rows.len()
+    );
+    if normals {
+        t.push_str("property float nx\nproperty float ny\nproperty float nz\n");
+    }
+    t.push_str("end_header\n");
+    t.push_str(&rows.join("\n"));
+    t.push('\n');
+    t
+}
+
 /// (pattern exactly as in docs/errors.md, trigger).
 const TRIGGERS: &[(&str, Trigger)] = &[
     ("…: no such file or folder", |d| {
@@ -381,7 +417,7 @@ property float y\nproperty float z\nend_header\n"
         )
     }),
     (
-        "…flat.ply: fit input `scan.normals`: 0 normals for … points; expected one unit normal per point (merge the views with normals)",
+        "…flat.ply: only 3 points: too few for a body (expected thousands)",
         |d| {
             let f = write(
                 d,
@@ -392,24 +428,78 @@ property float y\nproperty float z\nend_header\n"
         },
     ),
     (
-        "…sheet.ply: fit did not converge to anything plausible: … (is the cloud a person standing in the booth, world frame, +Y up?)",
+        "…column-mm.ply: the body is 1686 units tall: looks like millimetres: pass `--units mm`",
         |d| {
-            // A 1 m × 1 m floor-like sheet with normals: not a person.
-            let mut t = String::new();
-            let n = 60;
-            t.push_str(&format!(
-                "ply\nformat ascii 1.0\nelement vertex {}\nproperty float x\nproperty float y\n\
-property float z\nproperty float nx\nproperty float ny\nproperty float nz\nend_header\n",
-                n * n
-            ));
-            for i in 0..n {
-                for j in 0..n {
-                    let (x, z) = (i as f32 / n as f32 - 0.5, j as f32 / n as f32 - 0.5);
-                    t.push_str(&format!("{x} 0.9 {z} 0 1 0\n"));
-                }
-            }
-            let f = write(d, "sheet.ply", t.as_bytes());
+            let f = write(d, "column-mm.ply", column_ply(1000.0, |p| p).as_bytes());
             run(&["fit", &f, "--out", "o"], d)
+        },
+    ),
+    (
+        "…column-cm.ply: the body is 169 units tall: looks like centimetres: pass `--units cm`",
+        |d| {
+            let f = write(d, "column-cm.ply", column_ply(100.0, |p| p).as_bytes());
+            run(&["fit", &f, "--out", "o"], d)
+        },
+    ),
+    (
+        "…column-down.ply: the body stands upside down (head towards −Y): not in the booth frame (+Y up, floor at y = 0) — pass `--up -y`",
+        |d| {
+            let f = write(
+                d,
+                "column-down.ply",
+                column_ply(1.0, |[x, y, z]| [-x, -y, z]).as_bytes(),
+            );
+            run(&["fit", &f, "--out", "o"], d)
+        },
+    ),
+    (
+        "…column-zup.ply: the body lies along Z (head towards Z), not in the booth frame (+Y up, floor at y = 0) — pass `--up z`",
+        |d| {
+            let f = write(
+                d,
+                "column-zup.ply",
+                column_ply(1.0, |[x, y, z]| [x, -z, y]).as_bytes(),
+            );
+            run(&["fit", &f, "--out", "o"], d)
+        },
+    ),
+    (
+        "…column-camera.ply: the body leans 13° from +Y: not in the booth frame (+Y up, floor at y = 0) — pass `--up auto` (and `--floor auto`); no floor near y = 0 (the soles are at y = … m): not in the booth frame (+Y up, floor at y = 0) — pass `--floor auto`",
+        |d| {
+            // Floor at −1.09 m, tilted 13° about X: a cloud left in a camera's frame.
+            let f = write(
+                d,
+                "column-camera.ply",
+                column_ply(1.0, |[x, y, z]| {
+                    let (s, c) = 13f32.to_radians().sin_cos();
+                    let y = y - 1.09;
+                    [x, c * y - s * z, s * y + c * z]
+                })
+                .as_bytes(),
+            );
+            run(&["fit", &f, "--out", "o"], d)
+        },
+    ),
+    (
+        "…column.ply: fit did not converge to anything plausible: … (is the cloud a person standing in the booth, world frame, +Y up?)",
+        |d| {
+            // A 1.7 m column widening upwards, in the booth frame, with
+            // normals: the checks pass, but it is not a person.
+            let f = write(d, "column.ply", column_ply(1.0, |p| p).as_bytes());
+            run(&["fit", &f, "--out", "o"], d)
+        },
+    ),
+    (
+        "only 2 of 6 cameras are usable; a body needs at least 3: camera 0: …: no frame of camera 0 in shot 0; camera 2: … camera 3: … camera 5: …",
+        |d| {
+            let s = tiny_session(d, "four-missing", |m| {
+                let shot = &mut m["shots"][0];
+                let frames = shot["frames"].as_array_mut().unwrap();
+                frames.retain(|f| f["camera"] == 1 || f["camera"] == 4);
+                shot["complete"] = serde_json::json!(false);
+                shot["missing"] = serde_json::json!([0, 2, 3, 5]);
+            });
+            run(&["replay", &s, "--out", "o"], d)
         },
     ),
     (

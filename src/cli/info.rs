@@ -70,6 +70,7 @@ fn print_text(report: &Inspection) {
             polygons_triangulated,
             attributes,
             bounds,
+            as_booth_scan,
         } => {
             println!("{}: PLY ({encoding})", path.display());
             println!("vertices    {vertices} ({})", attributes.join(", "));
@@ -78,6 +79,9 @@ fn print_text(report: &Inspection) {
                 println!("            ({polygons_triangulated} polygons were fan-triangulated)");
             }
             print_bounds(bounds, true);
+            for problem in as_booth_scan {
+                println!("as a booth scan: {problem}");
+            }
         }
         Inspection::Obj {
             path,

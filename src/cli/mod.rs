@@ -144,11 +144,23 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Fit the body model to a merged cloud from elsewhere (PLY with
-    /// normals, booth world, metres, +Y up) and write the same outputs as replay.
+    /// Fit the body model to a merged cloud from elsewhere (PLY, booth
+    /// world: metres, +Y up, floor at y = 0) and write the same outputs as
+    /// replay. Its units, frame and normals are checked first, each problem
+    /// with the option that fixes it; missing or inward normals are fixed.
     Fit {
-        /// The cloud (.ply, with normals).
+        /// The cloud (.ply).
         cloud: PathBuf,
+        /// The cloud's unit: m, cm or mm.
+        #[arg(long, default_value = "m")]
+        units: scanbooth::intake::Units,
+        /// Which axis points up: y, -y, x, -x, z, -z, or auto (the body's
+        /// long axis, head end up).
+        #[arg(long, default_value = "y", allow_hyphen_values = true)]
+        up: scanbooth::intake::Up,
+        /// Where the floor is: 0 (at y = 0) or auto (under the soles).
+        #[arg(long, default_value = "0")]
+        floor: scanbooth::intake::FloorAt,
         /// Output folder (created owner-only; files in it are replaced).
         #[arg(long)]
         out: PathBuf,
@@ -663,11 +675,21 @@ pub fn run(cli: Cli) -> Result<ExitCode, CliError> {
         } => replay::replay(&session, &out, shot, &model, refine, json),
         Command::Fit {
             cloud,
+            units,
+            up,
+            floor,
             out,
             model,
             refine,
             json,
-        } => replay::fit(&cloud, &out, &model, refine, json),
+        } => replay::fit(
+            &cloud,
+            &scanbooth::intake::IntakeOptions { units, up, floor },
+            &out,
+            &model,
+            refine,
+            json,
+        ),
         Command::Eval { command } => eval::run(command),
         Command::Completions { shell } => generate::completions(shell),
         Command::Man { out } => generate::man(out.as_deref()),

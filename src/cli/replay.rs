@@ -3,6 +3,7 @@
 
 use super::CliError;
 use scanbooth::fit::refine::RefineOptions;
+use scanbooth::intake::{CloudProblem, IntakeOptions, condition};
 use scanbooth::io::ply::read_ply;
 use scanbooth::replay::{BodyReport, ReplayOptions, fit_to_outputs, replay_session};
 use std::path::Path;
@@ -37,9 +38,12 @@ pub fn replay(
     finish(&report, out, json)
 }
 
-/// `scanbooth fit`.
+/// `scanbooth fit`: the cloud's units, frame and normals made ready
+/// ([`scanbooth::intake`]; a problem left is exit 2 naming the fix), then the
+/// fit and the outputs. What was fixed is said on stderr and in fit.json.
 pub fn fit(
     cloud: &Path,
+    intake: &IntakeOptions,
     out: &Path,
     model_file: &Path,
     refine: bool,
@@ -47,12 +51,25 @@ pub fn fit(
 ) -> Result<ExitCode, CliError> {
     let model = model(model_file)?;
     let data = read_ply(cloud)?;
-    let source = serde_json::json!({ "cloud": cloud.display().to_string() });
+    let (conditioned, fixed) = condition(data.cloud, intake).map_err(|e| CliError {
+        error: anyhow::anyhow!("{}: {e}", cloud.display()),
+        class: scanbooth::ErrorClass::BadInput,
+    })?;
+    for p in &fixed {
+        eprintln!("{}: {}", cloud.display(), p.message());
+    }
+    let source = serde_json::json!({
+        "cloud": cloud.display().to_string(),
+        "intake": {
+            "options": intake,
+            "problems_fixed": fixed.iter().map(CloudProblem::message).collect::<Vec<_>>(),
+        },
+    });
     let options = ReplayOptions {
         refine: refine.then(RefineOptions::default),
         ..ReplayOptions::default()
     };
-    let report = fit_to_outputs(&model, &data.cloud, out, &options, source).map_err(|e| {
+    let report = fit_to_outputs(&model, &conditioned, out, &options, source).map_err(|e| {
         // Name the cloud: the fit's own errors speak of `scan.normals`.
         let e = CliError::from(e);
         CliError {

@@ -127,6 +127,21 @@ pub enum RegisterError {
         /// Cameras in the rig.
         cameras: usize,
     },
+    /// Too few cameras of a shot are usable for a body (the others have no
+    /// frame or were screened out, `register::multiview::screen`).
+    #[error(
+        "only {usable} of {cameras} cameras are usable; a body needs at least {needed}: {left_out}"
+    )]
+    TooFewCameras {
+        /// Cameras left for the merge.
+        usable: usize,
+        /// Cameras of the rig.
+        cameras: usize,
+        /// Cameras a body needs.
+        needed: usize,
+        /// Each camera left out and why (`camera N: cause; …`).
+        left_out: String,
+    },
     /// A camera's extrinsics are not rigid.
     #[error(transparent)]
     Calib(#[from] CalibError),

@@ -46,7 +46,7 @@ use crate::io::session::Session;
 use crate::measure::Measurements;
 use crate::model::Model;
 use crate::quality::{QualityOptions, QualityReport, check_session_shot};
-use crate::register::multiview::{PartialMerge, merge_session_available};
+use crate::register::multiview::{MissingView, PartialMerge, merge_session_available};
 use crate::register::{MergeReport, MultiviewOptions};
 use crate::render::preview::{PreviewOptions, render_preview, write_preview_png};
 use crate::report::CaptureSummary;
@@ -158,7 +158,7 @@ pub struct BodyReport {
 struct CaptureNotes {
     warnings: Vec<String>,
     quality: Option<QualityReport>,
-    missing_cameras: Vec<u16>,
+    missing_cameras: Vec<MissingView>,
 }
 
 /// The model view the fit needs; errors unless `model` is a local-encoding
@@ -287,18 +287,25 @@ pub fn replay_session(
     Ok(report)
 }
 
-/// The warnings of a shot merged without some cameras: one per
-/// missing camera, and one when the fixed camera had to be replaced.
+/// The warnings of a shot merged without some cameras: one per camera left
+/// out (no usable frame, or screened out with its likely cause), and one
+/// when the fixed camera had to be replaced.
 fn missing_camera_notes(session: &Session, shot: usize, partial: &PartialMerge) -> CaptureNotes {
     let total = session.manifest().rig.cameras.len();
     let used = total - partial.missing.len();
     let mut notes = CaptureNotes::default();
     for m in &partial.missing {
-        notes.warnings.push(format!(
-            "camera {} missing from shot {shot}: the fit uses {used} of {total} views; the region it sees is estimated ({})",
-            m.camera, m.reason
-        ));
-        notes.missing_cameras.push(m.camera);
+        notes.warnings.push(match &m.unusable {
+            None => format!(
+                "camera {} missing from shot {shot}: the fit uses {used} of {total} views; the region it sees is estimated ({})",
+                m.camera, m.reason
+            ),
+            Some(_) => format!(
+                "camera {}: {}; it was left out of shot {shot} and the fit uses {used} of {total} views (the region it sees is estimated)",
+                m.camera, m.reason
+            ),
+        });
+        notes.missing_cameras.push(m.clone());
     }
     if let Some(asked) = partial.fixed_replaced {
         notes.warnings.push(format!(
@@ -529,8 +536,14 @@ fn run(
 }
 
 /// fit.json's `quality` block (the gate's report, `null` for a given cloud)
-/// and `missing_cameras` (ids of the cameras the merge went without).
-fn add_capture_notes(fit_json: &mut Value, quality: Option<&QualityReport>, missing: &[u16]) {
+/// `missing_cameras` (ids of the cameras the merge went without) and
+/// `cameras_left_out` (each of them with the reason, and the screen's cause
+/// for a camera found implausible).
+fn add_capture_notes(
+    fit_json: &mut Value,
+    quality: Option<&QualityReport>,
+    missing: &[MissingView],
+) {
     if let Value::Object(map) = fit_json {
         map.insert(
             "quality".into(),
@@ -538,7 +551,9 @@ fn add_capture_notes(fit_json: &mut Value, quality: Option<&QualityReport>, miss
                 .and_then(|q| serde_json::to_value(q).ok())
                 .unwrap_or(Value::Null),
         );
-        map.insert("missing_cameras".into(), json!(missing));
+        let ids: Vec<u16> = missing.iter().map(|m| m.camera).collect();
+        map.insert("missing_cameras".into(), json!(ids));
+        map.insert("cameras_left_out".into(), json!(missing));
     }
 }
 
@@ -772,7 +787,12 @@ mod tests {
     #[test]
     fn fit_json_says_passed_failed_and_not_checked_per_check() {
         let mut fit_json = json!({});
-        add_capture_notes(&mut fit_json, Some(&every_state()), &[3]);
+        let lens_cap = MissingView {
+            camera: 3,
+            reason: "its image holds no depth".into(),
+            unusable: Some(crate::register::multiview::Unusable::NoDepth { depth_share: 0.0 }),
+        };
+        add_capture_notes(&mut fit_json, Some(&every_state()), &[lens_cap]);
         let q = &fit_json["quality"];
         let verdicts: Vec<&str> = q["checks"]
             .as_array()
@@ -789,6 +809,11 @@ mod tests {
         assert_eq!(q["passed"], false);
         assert_eq!(q["not_checked"], json!(["standing_still"]));
         assert_eq!(fit_json["missing_cameras"], json!([3]));
+        assert_eq!(
+            fit_json["cameras_left_out"],
+            json!([{"camera": 3, "reason": "its image holds no depth",
+                    "unusable": {"cause": "no_depth", "depth_share": 0.0}}])
+        );
         // A cloud from elsewhere: no gate, `null`.
         let mut cloud = json!({});
         add_capture_notes(&mut cloud, None, &[]);

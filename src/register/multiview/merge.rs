@@ -3,12 +3,13 @@
 //! on a rig calibrated by the target the pin rule applied
 //! ([`crate::register::pinned`]), and the merged cloud, report and corrected
 //! rig returned. The session entry points read a recorded shot's frames;
-//! [`merge_session_available`] merges the cameras present when some have no
-//! usable frame, holding the first present camera still if the fixed one is
-//! missing.
+//! [`merge_session_available`] merges the cameras it can trust when some
+//! have no usable frame or an implausible one ([`super::screen`]), holding
+//! the first camera used still if the fixed one is left out.
 
+use super::screen::{ScreenOptions, Unusable, ViewFigures, screen_views};
 use super::{AlignmentStats, CameraReport, MultiviewOptions, MultiviewResult, View, refine_views};
-use crate::calib::Rig;
+use crate::calib::{Camera, Rig};
 use crate::depth::{ProcessOptions, process_view};
 use crate::geom::{PointCloud, RigidTransform};
 use crate::io::depth_png::DepthImage;
@@ -87,17 +88,43 @@ pub fn merge_shot(
         .cameras
         .par_iter()
         .zip(images)
-        .map(|(camera, image)| {
-            let pose = camera.camera_to_world()?;
-            let view = process_view(image, camera, &rig.volume, &rig.floor, process)?;
-            Ok(View {
-                camera: camera.id,
-                camera_to_world: pose,
-                points_world: view.points_world,
-                noise: Some(DepthNoise::of_camera(camera)),
-            })
-        })
+        .map(|(camera, image)| process_camera(rig, camera, image, process).map(|(view, _)| view))
         .collect::<Result<Vec<View>, RegisterError>>()?;
+    merge_views(rig, &views, options, fixed)
+}
+
+/// One camera's depth image processed ([`process_view`]) into the world-frame
+/// [`View`] the merge refines, with the points it kept on the body before
+/// voxel downsampling (the screen's figure, [`super::screen`]).
+fn process_camera(
+    rig: &Rig,
+    camera: &Camera,
+    image: &DepthImage,
+    process: &ProcessOptions,
+) -> Result<(View, usize), RegisterError> {
+    let pose = camera.camera_to_world()?;
+    let view = process_view(image, camera, &rig.volume, &rig.floor, process)?;
+    let kept = view.stats.before_voxel;
+    Ok((
+        View {
+            camera: camera.id,
+            camera_to_world: pose,
+            points_world: view.points_world,
+            noise: Some(DepthNoise::of_camera(camera)),
+        },
+        kept,
+    ))
+}
+
+/// Refines processed `views` (in `rig`'s camera order) together with camera
+/// `fixed` held still, applies the pin rule on a rig calibrated by the
+/// target, and returns the merged cloud, report and corrected rig.
+fn merge_views(
+    rig: &Rig,
+    views: &[View],
+    options: &MultiviewOptions,
+    fixed: u16,
+) -> Result<MergeOutput, RegisterError> {
     // On a rig calibrated by the target the pin rule decides what to keep
     // (super::pinned): the refinement's own keep-the-input test
     // (`min_rmse_gain`, on the 1 cm inliers' RMSE) would hide a camera
@@ -115,8 +142,8 @@ pub fn merge_shot(
     } else {
         Cow::Borrowed(options)
     };
-    let mut result = refine_views(&views, fixed, &refine_options)?;
-    let pinned = pin_to_target(rig, &views, &mut result, fixed, &options.pin);
+    let mut result = refine_views(views, fixed, &refine_options)?;
+    let pinned = pin_to_target(rig, views, &mut result, fixed, &options.pin);
     let mut corrected = rig.clone();
     for (camera, pose) in corrected.cameras.iter_mut().zip(&result.camera_to_world) {
         camera.camera_to_world = pose.to_rows();
@@ -214,29 +241,41 @@ pub fn merge_session(
 pub struct MissingView {
     /// Camera id.
     pub camera: u16,
-    /// Why its frame was not used (no frame in the shot, or the reader's
-    /// error naming the file).
+    /// Why its frame was not used: no frame in the shot, the reader's or
+    /// the processing's error naming the file, or the screen's cause and
+    /// what to check ([`Unusable::explain`]).
     pub reason: String,
+    /// Set when the frame was read but the screen found it implausible
+    /// ([`super::screen`]); `None` for a frame that is absent or unreadable.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unusable: Option<Unusable>,
 }
 
 /// What [`merge_session_available`] merged and what it left out.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PartialMerge {
-    /// The merge of the cameras present; its `rig` holds those cameras only.
+    /// The merge of the cameras used; its `rig` holds those cameras only.
     pub output: MergeOutput,
-    /// Cameras of the rig without a usable frame in the shot, in rig order.
+    /// Cameras of the rig left out, in rig order: without a usable frame in
+    /// the shot, or screened out as implausible.
     pub missing: Vec<MissingView>,
-    /// The fixed camera asked for, when it was missing and
-    /// `output.report.fixed_camera` (the first present camera) replaced it.
+    /// The fixed camera asked for, when it was left out and
+    /// `output.report.fixed_camera` (the first camera used) replaced it.
     pub fixed_replaced: Option<u16>,
 }
 
-/// [`merge_session`] that tolerates cameras without a usable frame in the
-/// shot (none recorded, or the file unreadable/corrupt): the cameras present
-/// are merged, and when `fixed` is among the missing, the first present
-/// camera (rig order) is held still instead. A full shot gives exactly what
-/// [`merge_session`] gives. Errors when no camera has a usable frame (the
-/// first camera's read error) or as [`merge_shot`].
+/// [`merge_session`] that tolerates bad cameras: a camera without a usable
+/// frame in the shot (none recorded, the file unreadable or corrupt, its
+/// processing failing) or whose view the screen finds implausible
+/// ([`super::screen`], default [`ScreenOptions`]: a lens cap, a wrong
+/// `depth_scale`, a camera turned away) is left out and the others are
+/// merged; when `fixed` is among those left out, the first camera used (rig
+/// order) is held still instead. A sound full shot gives exactly what
+/// [`merge_session`] gives. Errors when fewer cameras than
+/// [`ScreenOptions::cameras_needed`] remain
+/// ([`RegisterError::TooFewCameras`], naming each camera left out and why;
+/// the first read error when no frame could be read at all), or as
+/// [`merge_shot`].
 pub fn merge_session_available(
     session: &Session,
     shot: usize,
@@ -244,41 +283,115 @@ pub fn merge_session_available(
     options: &MultiviewOptions,
     fixed: u16,
 ) -> Result<PartialMerge, RegisterError> {
+    merge_session_screened(
+        session,
+        shot,
+        process,
+        options,
+        &ScreenOptions::default(),
+        fixed,
+    )
+}
+
+/// [`merge_session_available`] with the screen's thresholds given.
+pub fn merge_session_screened(
+    session: &Session,
+    shot: usize,
+    process: &ProcessOptions,
+    options: &MultiviewOptions,
+    screen: &ScreenOptions,
+    fixed: u16,
+) -> Result<PartialMerge, RegisterError> {
     let rig = &session.manifest().rig;
-    let mut present = rig.clone();
-    present.cameras.clear();
-    let mut images = Vec::new();
     let mut missing = Vec::new();
-    let mut first_error = None;
+    let mut read = Vec::new();
+    let mut first_read_error = None;
     for camera in &rig.cameras {
         match session.frame(shot, camera.id) {
-            Ok(image) => {
-                present.cameras.push(camera.clone());
-                images.push(image);
-            }
+            Ok(image) => read.push((camera, image)),
             Err(e) => {
                 missing.push(MissingView {
                     camera: camera.id,
                     reason: e.to_string(),
+                    unusable: None,
                 });
-                first_error.get_or_insert(e);
+                first_read_error.get_or_insert(e);
             }
         }
     }
-    let Some(first) = present.cameras.first().map(|c| c.id) else {
-        return Err(match first_error {
+    if read.is_empty() {
+        return Err(match first_read_error {
             Some(e) => e.into(),
             None => RegisterError::ImageCount {
                 images: 0,
                 cameras: 0,
             },
         });
+    }
+    // Every frame read is processed (in parallel); a camera whose processing
+    // fails is left out like one without a frame.
+    let processed: Vec<_> = read
+        .par_iter()
+        .map(|(camera, image)| {
+            process_camera(rig, camera, image, process).map(|(view, kept)| {
+                let figures = ViewFigures::of_image(camera.id, camera.depth_scale, image, kept);
+                (view, figures)
+            })
+        })
+        .collect();
+    let mut processed_views = Vec::new();
+    for ((camera, _), result) in read.iter().zip(processed) {
+        match result {
+            Ok((view, figures)) => processed_views.push((*camera, view, figures)),
+            Err(e) => missing.push(MissingView {
+                camera: camera.id,
+                reason: e.to_string(),
+                unusable: None,
+            }),
+        }
+    }
+    let figures: Vec<ViewFigures> = processed_views.iter().map(|(_, _, f)| *f).collect();
+    let verdicts = screen_views(&figures, screen);
+    let mut present = rig.clone();
+    present.cameras.clear();
+    let mut views = Vec::new();
+    for ((camera, view, _), verdict) in processed_views.into_iter().zip(verdicts) {
+        match verdict {
+            None => {
+                present.cameras.push(camera.clone());
+                views.push(view);
+            }
+            Some(why) => missing.push(MissingView {
+                camera: camera.id,
+                reason: why.explain(),
+                unusable: Some(why),
+            }),
+        }
+    }
+    let rank = |id: u16| rig.cameras.iter().position(|c| c.id == id);
+    missing.sort_by_key(|m| rank(m.camera));
+    let needed = screen.cameras_needed(rig.cameras.len());
+    let too_few = || RegisterError::TooFewCameras {
+        usable: views.len(),
+        cameras: rig.cameras.len(),
+        needed,
+        left_out: missing
+            .iter()
+            .map(|m| format!("camera {}: {}", m.camera, m.reason))
+            .collect::<Vec<_>>()
+            .join("; "),
     };
-    // An id the rig does not know stays an error (merge_shot names it).
+    if views.len() < needed {
+        return Err(too_few());
+    }
+    let Some(first) = present.cameras.first().map(|c| c.id) else {
+        return Err(too_few());
+    };
+    // An id the rig does not know stays an error (merge_views names it).
     let replaced =
         rig.cameras.iter().any(|c| c.id == fixed) && !present.cameras.iter().any(|c| c.id == fixed);
     let used_fixed = if replaced { first } else { fixed };
-    let output = merge_shot(&present, &images, process, options, used_fixed)?;
+    let output = merge_views(&present, &views, options, used_fixed)?;
     Ok(PartialMerge {
         output,
         missing,

@@ -32,24 +32,28 @@
 //! - `views`: [`refine_views`], one shot's views refined together;
 //! - `rig`: [`refine_rig`], a rig's extrinsics from several shots, with the
 //!   per-camera evidence (information, covariance);
+//! - `screen`: which cameras of a shot are plausible enough to merge (a lens
+//!   cap, a wrong `depth_scale`, a camera turned away are left out);
 //! - `merge`: [`merge_shot`] and the session merges (also with cameras
-//!   missing from the shot).
+//!   missing from the shot or screened out).
 
 mod merge;
 mod options;
 mod prepare;
 mod problem;
 mod rig;
+mod screen;
 mod solve;
 mod views;
 
 pub use merge::{
     MergeOutput, MergeReport, MissingView, PartialMerge, merge_session, merge_session_available,
-    merge_shot,
+    merge_session_screened, merge_shot,
 };
 pub use options::{MultiviewOptions, Objective};
 pub use prepare::refinement_cloud;
 pub use rig::{RigCameraEvidence, RigRefinement, refine_rig};
+pub use screen::{ScreenOptions, Unusable, ViewFigures, screen_views};
 pub use views::{CameraReport, MultiviewResult, refine_views};
 
 use super::gicp::DepthNoise;
