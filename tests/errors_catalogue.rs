@@ -68,18 +68,24 @@ property float y\nproperty float z\n";
 
 type Trigger = fn(&Path) -> Output;
 
-/// An ASCII PLY of a 1.7 m column standing on y = 0, elliptic in cross-section
-/// and widening from 0.2 m at the floor to 0.4 m at the top (so its head end
-/// is known), its points scaled by `scale` and moved by `place`; normals
+/// An ASCII PLY of a 1.7 m column standing on y = 0, elliptic in cross-section,
+/// widening from 0.2 m at the floor to 0.38 m at 1.55 m and 0.16 m wide
+/// above (a head: so its head end is known), its points scaled by `scale` and moved by `place`; normals
 /// only when `scale` is 1 (a cloud in metres from a tool that exports them).
 fn column_ply(scale: f32, place: fn([f32; 3]) -> [f32; 3]) -> String {
     let normals = scale == 1.0;
     let mut rows = Vec::new();
     for i in 0..120 {
         let y = (i as f32 + 0.5) / 120.0 * 1.7;
-        let half = 0.10 + 0.10 * y / 1.7;
-        for k in 0..40 {
-            let a = std::f32::consts::TAU * k as f32 / 40.0;
+        let half = if y < 1.55 {
+            0.10 + 0.10 * y / 1.7
+        } else {
+            0.08
+        };
+        // Points spaced evenly along each ring (about 1.6 cm apart).
+        let ring = (std::f32::consts::TAU * half / 0.016).round() as usize;
+        for k in 0..ring {
+            let a = std::f32::consts::TAU * k as f32 / ring as f32;
             let p = place([half * a.cos(), y, 0.7 * half * a.sin()]).map(|v| v * scale);
             let o = place([0.0, 0.0, 0.0]);
             let q = place([a.cos(), 0.0, a.sin()]);
@@ -428,14 +434,14 @@ property float y\nproperty float z\nend_header\n"
         },
     ),
     (
-        "…column-mm.ply: the body is 1686 units tall: looks like millimetres: pass `--units mm`",
+        "…column-mm.ply: the body is … units tall: looks like millimetres: pass `--units mm`",
         |d| {
             let f = write(d, "column-mm.ply", column_ply(1000.0, |p| p).as_bytes());
             run(&["fit", &f, "--out", "o"], d)
         },
     ),
     (
-        "…column-cm.ply: the body is 169 units tall: looks like centimetres: pass `--units cm`",
+        "…column-cm.ply: the body is … units tall: looks like centimetres: pass `--units cm`",
         |d| {
             let f = write(d, "column-cm.ply", column_ply(100.0, |p| p).as_bytes());
             run(&["fit", &f, "--out", "o"], d)

@@ -4,7 +4,9 @@
 //! normals and with inward normals. Each gets its own message naming the
 //! fix (exit 2 before any fit), and with the fix applied the fit is as good
 //! as on the booth-frame cloud (the scan → body residuals, which do not
-//! depend on the frame). Normals are fixed without an option.
+//! depend on the frame). Normals are fixed without an option. The cloud
+//! turned half a turn about +Y (a customer with the back to the booth's
+//! front) fits as well, with a warning.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -38,7 +40,7 @@ fn write(dir: &Path, name: &str, cloud: &PointCloud) -> PathBuf {
     path
 }
 
-/// `scanbooth fit CLOUD --out OUT ARGS…`: exit code, stderr, fit.json.
+/// `scanbooth fit CLOUD --out OUT ARGS…`: exit code, stdout + stderr, fit.json.
 fn fit(cloud: &Path, out: &Path, args: &[&str]) -> (Option<i32>, String, Option<Value>) {
     let o = Command::new(env!("CARGO_BIN_EXE_scanbooth"))
         .arg("fit")
@@ -51,11 +53,12 @@ fn fit(cloud: &Path, out: &Path, args: &[&str]) -> (Option<i32>, String, Option<
     let fit_json = std::fs::read(out.join("fit.json"))
         .ok()
         .map(|b| serde_json::from_slice(&b).unwrap());
-    (
-        o.status.code(),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-        fit_json,
-    )
+    let said = format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    (o.status.code(), said, fit_json)
 }
 
 fn moved(cloud: &PointCloud, t: RigidTransform, scale: f32) -> PointCloud {
@@ -140,6 +143,17 @@ fn each_careless_cloud_is_named_with_its_fix_and_fits_once_fixed() {
             vec![],
         ),
         ("inward", inward, "the normals point inward", vec![]),
+        // Not careless: a customer with the back to the booth's front.
+        (
+            "turned",
+            moved(
+                &cloud,
+                RigidTransform::from_axis_angle(DVec3::Y, std::f64::consts::PI, DVec3::ZERO),
+                1.0,
+            ),
+            "the customer stood with the back to the booth's front",
+            vec![],
+        ),
     ];
     for (name, careless, message, fix) in cases {
         let file = write(tmp.path(), &format!("{name}.ply"), &careless);
@@ -186,6 +200,10 @@ fn each_careless_cloud_is_named_with_its_fix_and_fits_once_fixed() {
         let fixed = fitted["input"]["intake"]["problems_fixed"]
             .as_array()
             .unwrap();
-        assert!(!fixed.is_empty(), "{name}: fit.json says what was fixed");
+        assert_eq!(
+            fixed.is_empty(),
+            name == "turned",
+            "{name}: what was fixed: {fixed:?}"
+        );
     }
 }

@@ -564,6 +564,10 @@ pub const WARN_INLIER_FRACTION: f64 = 0.85;
 /// body has no data or the fit missed it.
 pub const WARN_MODEL_TO_SCAN_P95: f64 = 0.025;
 
+/// A kept facing further than this from the booth's front (degrees) is a
+/// customer standing the wrong way round, and said so.
+pub const WARN_FACING_DEG: f64 = 90.0;
+
 fn warnings(fit: &FitResult) -> Vec<String> {
     let mut w = Vec::new();
     let r = &fit.residuals;
@@ -572,6 +576,12 @@ fn warnings(fit: &FitResult) -> Vec<String> {
             "only {:.0} % of the scan lies within {:.0} mm of the fitted body: check the capture (arms, loose clothing, a second person)",
             100.0 * r.inlier_fraction,
             1e3 * r.inlier_threshold
+        ));
+    }
+    let facing = (fit.facing_deg + 180.0).rem_euclid(360.0) - 180.0;
+    if facing.abs() > WARN_FACING_DEG {
+        w.push(format!(
+            "the customer stood with the back to the booth's front (the fit kept the facing {facing:.0}° from it): the body was fitted that way round; ask them to face the front next time"
         ));
     }
     if r.model_to_scan_p95 > WARN_MODEL_TO_SCAN_P95 {

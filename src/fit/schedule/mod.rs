@@ -515,10 +515,11 @@ fn region_weights(ev: &Evaluator<'_>, samples: &[usize], weights: &[(String, f64
 /// The facing trials' starts (degrees about +Y): around the feet's
 /// evidence ± `spread`, ± 2 × `spread` when the feet disagree by more than
 /// [`FEET_AGREEMENT_DEG`]; feet that point apart by more than
-/// [`FEET_UNRELIABLE_DEG`] are no evidence (at 160×120 a foot is a few dozen
-/// noisy points) and the trials fan out ± 2 × `spread` around the booth's
-/// front (0°), which the customer is asked to face; `fallback` without
-/// evidence.
+/// [`FEET_UNRELIABLE_DEG`] are no evidence of the exact facing (at 160×120 a
+/// foot is a few dozen noisy points) and the trials fan out ± 2 × `spread`
+/// around the booth's front (0°), which the customer is asked to face, plus
+/// 180° ± `spread` when their sum still points more than 90° from the front;
+/// `fallback` without evidence.
 fn facing_trials(evidence: Option<&FeetEvidence>, spread: f64, fallback: &[f64]) -> Vec<f64> {
     let fan =
         |centre: f64, ks: &[f64]| -> Vec<f64> { ks.iter().map(|k| centre + k * spread).collect() };
@@ -527,9 +528,23 @@ fn facing_trials(evidence: Option<&FeetEvidence>, spread: f64, fallback: &[f64])
         Some(e) if e.disagreement_deg <= FEET_UNRELIABLE_DEG => {
             fan(e.yaw_deg, &[-2.0, -1.0, 0.0, 1.0, 2.0])
         }
+        // Unreliable feet that still point backwards add the half-turn fan:
+        // a customer with the back to the booth's front is fitted facing
+        // the way they stand when the energy says so.
+        Some(e) if wrap_deg(e.yaw_deg).abs() > 90.0 => {
+            let mut trials = fan(0.0, &[-2.0, -1.0, 0.0, 1.0, 2.0]);
+            trials.extend(fan(180.0, &[-1.0, 0.0, 1.0]));
+            trials
+        }
         Some(_) => fan(0.0, &[-2.0, -1.0, 0.0, 1.0, 2.0]),
         None => fallback.to_vec(),
     }
+}
+
+/// `deg` wrapped into (−180°, 180°].
+fn wrap_deg(deg: f64) -> f64 {
+    let w = deg.rem_euclid(360.0);
+    if w > 180.0 { w - 360.0 } else { w }
 }
 
 fn bounds(points: impl Iterator<Item = DVec3>) -> (DVec3, DVec3) {
@@ -925,11 +940,19 @@ mod tests {
             facing_trials(Some(&feet(170.0, 50.0)), 25.0, &fallback),
             [120.0, 145.0, 170.0, 195.0, 220.0]
         );
-        // Feet 160° apart: no evidence, the fan is around the booth's front.
+        // Feet 160° apart: no evidence of the exact facing, the fan is
+        // around the booth's front, and their sum pointing backwards adds
+        // the half turn.
         assert_eq!(
             facing_trials(Some(&feet(170.0, 160.0)), 25.0, &fallback),
+            [-50.0, -25.0, 0.0, 25.0, 50.0, 155.0, 180.0, 205.0]
+        );
+        assert_eq!(
+            facing_trials(Some(&feet(-80.0, 160.0)), 25.0, &fallback),
             [-50.0, -25.0, 0.0, 25.0, 50.0]
         );
+        assert_eq!(wrap_deg(270.0), -90.0);
+        assert_eq!(wrap_deg(-190.0), 170.0);
         assert_eq!(facing_trials(None, 25.0, &fallback), fallback);
     }
     use super::*;
