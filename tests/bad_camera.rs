@@ -7,29 +7,18 @@
 //! with exit 2 naming each. The screen's rules: docs/replay.md "Bad cameras".
 
 use std::path::{Path, PathBuf};
+
+mod common;
+use common::{copy_dir, per_vertex_mean_mm};
 use std::process::Command;
 
 use scanbooth::io::depth_png::{DepthImage, encode_depth_png};
-use scanbooth::io::ply::read_ply;
 use scanbooth::io::session::Session;
 use scanbooth::register::multiview::{PartialMerge, Unusable, merge_session_available};
 use serde_json::{Value, json};
 
 fn fixture() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/sessions/lowres-320")
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for entry in std::fs::read_dir(from).unwrap() {
-        let entry = entry.unwrap();
-        let target = to.join(entry.file_name());
-        if entry.file_type().unwrap().is_dir() {
-            copy_dir(&entry.path(), &target);
-        } else {
-            std::fs::copy(entry.path(), &target).unwrap();
-        }
-    }
 }
 
 /// How a camera is broken.
@@ -171,17 +160,6 @@ fn each_broken_camera_is_left_out_and_the_merge_is_the_one_without_it() {
     }
     // A sound shot leaves nobody out.
     assert!(merge(&fixture()).missing.is_empty());
-}
-
-fn per_vertex_mean_mm(a: &Path, b: &Path) -> f64 {
-    let a = read_ply(a).unwrap().cloud.positions;
-    let b = read_ply(b).unwrap().cloud.positions;
-    assert_eq!(a.len(), b.len());
-    a.iter()
-        .zip(&b)
-        .map(|(p, q)| 1e3 * f64::from(p.distance(*q)))
-        .sum::<f64>()
-        / a.len() as f64
 }
 
 fn scanbooth(args: &[&std::ffi::OsStr]) -> std::process::Output {

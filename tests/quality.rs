@@ -5,6 +5,9 @@
 //! model; people from `synth::people` (needs `fixtures/makehuman/fetch`).
 
 use std::path::{Path, PathBuf};
+
+mod common;
+use common::{copy_dir, per_vertex_mean_mm};
 use std::sync::OnceLock;
 
 use glam::Vec3;
@@ -239,31 +242,6 @@ fn arms_down_against_the_torso_fail_the_arms_check() {
     let m = message(&report, CheckId::ArmsAway);
     assert!(m.contains("A-pose"), "{m}");
     assert_others_pass(&report, Some(CheckId::ArmsAway));
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for entry in std::fs::read_dir(from).unwrap() {
-        let entry = entry.unwrap();
-        let target = to.join(entry.file_name());
-        if entry.path().is_dir() {
-            copy_dir(&entry.path(), &target);
-        } else {
-            std::fs::copy(entry.path(), &target).unwrap();
-        }
-    }
-}
-
-fn per_vertex_mean_mm(a: &Path, b: &Path) -> f64 {
-    use scanbooth::io::ply::read_ply;
-    let a = read_ply(a).unwrap().cloud.positions;
-    let b = read_ply(b).unwrap().cloud.positions;
-    assert_eq!(a.len(), b.len());
-    a.iter()
-        .zip(&b)
-        .map(|(p, q)| 1e3 * f64::from(p.distance(*q)))
-        .sum::<f64>()
-        / a.len() as f64
 }
 
 /// The committed 320×240 session with camera 0 (the merge's default fixed

@@ -33,7 +33,7 @@ pub use error::FitError;
 pub use prior::{JointLimits, PriorWeights};
 pub use schedule::{
     FitOptions, FitResult, LimbChoice, StageKind, StageOptions, StageReport, Termination, fit_body,
-    fit_body_from,
+    fit_body_from, wrap_deg,
 };
 pub use stats::ResidualStats;
 

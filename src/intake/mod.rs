@@ -275,13 +275,15 @@ pub fn condition(
     if !left.is_empty() {
         return Err(IntakeError { problems: left });
     }
-    match &cloud.normals {
-        None => cloud.normals = Some(normals::estimate_outward(&cloud.positions)),
-        Some(n) => {
-            if normals::outward_share(&cloud.positions, n) < normals::INWARD_BELOW {
-                cloud.normals = Some(n.iter().map(|v| -*v).collect());
-            }
-        }
+    // Scaling, turning and shifting keep the normals' sense: the first
+    // check's verdict on them stands.
+    if before.contains(&CloudProblem::NoNormals) || cloud.normals.is_none() {
+        cloud.normals = Some(normals::estimate_outward(&cloud.positions));
+    } else if before
+        .iter()
+        .any(|p| matches!(p, CloudProblem::InwardNormals { .. }))
+    {
+        cloud.normals = cloud.normals.map(|n| n.iter().map(|v| -*v).collect());
     }
     let fixed = before
         .into_iter()

@@ -578,7 +578,7 @@ fn warnings(fit: &FitResult) -> Vec<String> {
             1e3 * r.inlier_threshold
         ));
     }
-    let facing = (fit.facing_deg + 180.0).rem_euclid(360.0) - 180.0;
+    let facing = crate::fit::wrap_deg(fit.facing_deg);
     if facing.abs() > WARN_FACING_DEG {
         w.push(format!(
             "the customer stood with the back to the booth's front (the fit kept the facing {facing:.0}° from it): the body was fitted that way round; ask them to face the front next time"

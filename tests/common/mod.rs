@@ -3,7 +3,7 @@
 #![allow(dead_code)]
 
 use scanbooth::calib::{BoothVolume, Camera, Floor, Rig, SensorModel};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// SplitMix64: the tiny seeded generator of the tests (the same seed gives
 /// the same stream everywhere).
@@ -111,4 +111,32 @@ pub fn png_header(color_type: u8, bit_depth: u8, w: u32, h: u32) -> Vec<u8> {
     out.extend(chunk(b"IHDR", &ihdr));
     out.extend(chunk(b"IEND", &[]));
     out
+}
+
+/// Copies the folder `from` into `to` (created), recursively.
+pub fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.path().is_dir() {
+            copy_dir(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), &target).unwrap();
+        }
+    }
+}
+
+/// Mean distance (mm) between corresponding vertices of two PLY meshes of
+/// the same topology.
+pub fn per_vertex_mean_mm(a: &Path, b: &Path) -> f64 {
+    use scanbooth::io::ply::read_ply;
+    let a = read_ply(a).unwrap().cloud.positions;
+    let b = read_ply(b).unwrap().cloud.positions;
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(&b)
+        .map(|(p, q)| 1e3 * f64::from(p.distance(*q)))
+        .sum::<f64>()
+        / a.len() as f64
 }

@@ -542,7 +542,7 @@ fn facing_trials(evidence: Option<&FeetEvidence>, spread: f64, fallback: &[f64])
 }
 
 /// `deg` wrapped into (−180°, 180°].
-fn wrap_deg(deg: f64) -> f64 {
+pub fn wrap_deg(deg: f64) -> f64 {
     let w = deg.rem_euclid(360.0);
     if w > 180.0 { w - 360.0 } else { w }
 }
