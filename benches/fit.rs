@@ -13,6 +13,10 @@
 //!   (`fit::detail`, default options) on the default model's fit of the
 //!   same cloud.
 //!
+//! - `fit/self_check demo 640x480 default model`: the fit's self-check
+//!   (`fit::check`: the part labels and every check) on that fit, the
+//!   kd-tree over the scan (the fit's own) built outside the timing.
+//!
 //! Setup (the models, the merge of the demo session) is not measured.
 //! Needs the MakeHuman cache (`fixtures/makehuman/fetch`).
 //! Run with `cargo bench --bench fit` (or `--profile test` to reuse the
@@ -25,6 +29,7 @@ use scanbooth::body::pose::Poser;
 use scanbooth::body::regressor::{FitOptions as RegressorOptions, JointRegressor};
 use scanbooth::body::skeleton::Skeleton;
 use scanbooth::depth::ProcessOptions;
+use scanbooth::fit::check::{CheckInput, PartLabels, self_check};
 use scanbooth::fit::detail::{DetailOptions, detail};
 use scanbooth::fit::{FitModel, FitOptions, fit_body};
 use scanbooth::model::Model;
@@ -141,6 +146,37 @@ fn bench_fit(c: &mut Criterion) {
                 &DetailOptions::default(),
             )
             .unwrap()
+        })
+    });
+    let tree = scanbooth::geom::KdTree::build(&cloud.positions);
+    let posed: Vec<glam::DVec3> = fitted
+        .scan_mesh
+        .positions
+        .iter()
+        .map(|p| p.as_dvec3())
+        .collect();
+    let canonical: Vec<glam::DVec3> = fitted
+        .canonical_mesh
+        .positions
+        .iter()
+        .map(|p| p.as_dvec3())
+        .collect();
+    let feet = scanbooth::fit::evidence::feet_facing(&cloud.positions, 0.0);
+    group.bench_function("self_check demo 640x480 default model", |b| {
+        b.iter(|| {
+            let labels = PartLabels::new(&default_fit_model);
+            self_check(
+                &CheckInput {
+                    scan: black_box(&cloud.positions),
+                    tree: &tree,
+                    posed: &posed,
+                    canonical: &canonical,
+                    residuals: &fitted.residuals,
+                    feet: feet.as_ref(),
+                    labels: &labels,
+                },
+                &default_options,
+            )
         })
     });
     group.finish();

@@ -603,6 +603,21 @@ fn each_rule_reports_exactly_its_problem() {
             |r| r.floor.height = f64::INFINITY,
             (Floor, None, "floor.height"),
         ),
+        (
+            "front tilted",
+            |r| r.front = Some([0.0, 0.3, 0.954]),
+            (Front, None, "front"),
+        ),
+        (
+            "front not unit",
+            |r| r.front = Some([0.0, 0.0, 2.0]),
+            (Front, None, "front"),
+        ),
+        (
+            "front NaN",
+            |r| r.front = Some([f64::NAN, 0.0, 1.0]),
+            (Front, None, "front"),
+        ),
     ];
     for (what, mutate, (kind, camera, field)) in cases {
         let mut rig = booth6(640, 480);
@@ -623,6 +638,23 @@ fn each_rule_reports_exactly_its_problem() {
         };
         assert!(err.to_string().contains(field), "{what}: {err}");
     }
+}
+
+#[test]
+fn the_booth_front_defaults_to_plus_z_and_round_trips() {
+    let mut rig = booth6(640, 480);
+    assert_eq!(rig.front_yaw_deg(), 0.0);
+    // A booth whose front is +X: the customer faces 90° about +Y.
+    rig.front = Some([1.0, 0.0, 0.0]);
+    assert_eq!(rig.validate(), vec![]);
+    assert!((rig.front_yaw_deg() - 90.0).abs() < 1e-12);
+    let text = serde_json::to_string(&rig).unwrap();
+    assert!(text.contains("\"front\":[1.0,0.0,0.0]"), "{text}");
+    let back: scanbooth::calib::Rig = serde_json::from_str(&text).unwrap();
+    assert_eq!(back, rig);
+    // Without the field the file is what it was: no `front` key.
+    let plain = serde_json::to_string(&booth6(640, 480)).unwrap();
+    assert!(!plain.contains("front"), "{plain}");
 }
 
 #[test]

@@ -487,7 +487,7 @@ property float y\nproperty float z\nend_header\n"
         },
     ),
     (
-        "…column.ply: fit did not converge to anything plausible: … (is the cloud a person standing in the booth, world frame, +Y up?)",
+        "…column.ply: the fit was refused after … tries: residuals: … (check that the cloud is one person standing in the booth, world frame, +Y up, floor at y = 0, and that every camera saw them); what the fit found is in …: preview.png and fit.json (verdict `rejected`, every check)",
         |d| {
             // A 1.7 m column widening upwards, in the booth frame, with
             // normals: the checks pass, but it is not a person.
@@ -597,5 +597,54 @@ fn every_catalogue_entry_is_what_the_binary_prints() {
         assert!(matches(pattern, &out), "«{pattern}» not in:\n{out}");
         let want = codes.get(*pattern).copied().unwrap_or(-1);
         assert_eq!(o.status.code(), Some(want), "«{pattern}»:\n{out}");
+    }
+}
+
+/// A refused fit leaves what it found for the operator: the best fit's
+/// preview over the scan and fit.json with the verdict, every check and
+/// every try; no body or measurement file that could be taken for the
+/// customer's.
+#[test]
+fn a_refused_fit_writes_its_diagnostic_folder() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let f = write(d, "column.ply", column_ply(1.0, |p| p).as_bytes());
+    let o = run(&["fit", &f, "--out", "o"], d);
+    assert_eq!(o.status.code(), Some(2));
+    let out = d.join("o");
+    let png = std::fs::read(out.join("preview.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    let fit: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("fit.json")).unwrap()).unwrap();
+    assert_eq!(fit["verdict"], "rejected");
+    let checks = fit["checks"]["checks"].as_array().unwrap();
+    let ids: Vec<&str> = checks.iter().map(|c| c["id"].as_str().unwrap()).collect();
+    assert_eq!(
+        ids,
+        [
+            "residuals",
+            "stature",
+            "floor",
+            "facing",
+            "left_right",
+            "limbs_on_scan"
+        ]
+    );
+    assert_eq!(checks[0]["verdict"], "fail");
+    assert!(fit["checks"]["passed"] == false);
+    let attempts = fit["attempts"].as_array().unwrap();
+    assert!(attempts.len() >= 2, "{attempts:?}");
+    assert_eq!(attempts.iter().filter(|a| a["kept"] == true).count(), 1);
+    assert!(
+        fit["error"]
+            .as_str()
+            .unwrap()
+            .contains("the fit was refused after")
+    );
+    for absent in ["body.ply", "measurements.json", "report.html"] {
+        assert!(
+            !out.join(absent).exists(),
+            "{absent} written for a refused fit"
+        );
     }
 }

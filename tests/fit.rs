@@ -519,16 +519,19 @@ fn bad_input_errors_name_the_problem() {
     let model = w.model();
     let o = FitOptions::distal_free();
     let empty = fit_body(&model, &PointCloud::default(), &o).unwrap_err();
-    assert_eq!(empty, FitError::EmptyCloud);
+    assert!(matches!(empty, FitError::EmptyCloud), "{empty:?}");
     assert!(empty.to_string().contains("scan.positions"), "{empty}");
     let pts = vec![Vec3::new(0.0, 1.0, 0.0); 10];
     let no_normals = fit_body(&model, &PointCloud::from_positions(pts.clone()), &o).unwrap_err();
-    assert_eq!(
-        no_normals,
-        FitError::NoNormals {
-            points: 10,
-            found: 0
-        }
+    assert!(
+        matches!(
+            no_normals,
+            FitError::NoNormals {
+                points: 10,
+                found: 0
+            }
+        ),
+        "{no_normals:?}"
     );
     assert!(
         no_normals.to_string().contains("scan.normals"),
@@ -541,12 +544,15 @@ fn bad_input_errors_name_the_problem() {
     };
     nan.positions[4].y = f32::NAN;
     let e = fit_body(&model, &nan, &o).unwrap_err();
-    assert_eq!(
-        e,
-        FitError::NonFinite {
-            field: "scan.positions",
-            index: 4
-        }
+    assert!(
+        matches!(
+            e,
+            FitError::NonFinite {
+                field: "scan.positions",
+                index: 4
+            }
+        ),
+        "{e:?}"
     );
     assert!(e.to_string().contains("scan.positions[4]"), "{e}");
     let mut nan_n = nan.clone();
@@ -612,6 +618,10 @@ fn bad_input_errors_name_the_problem() {
     bad.energy_patience = 0;
     let e = fit_body(&model, &cloud, &bad).unwrap_err();
     assert!(e.to_string().contains("energy_patience"), "{e}");
+    let mut bad = FitOptions::distal_free();
+    bad.checks.limb_m = -0.01;
+    let e = fit_body(&model, &cloud, &bad).unwrap_err();
+    assert!(e.to_string().contains("checks.limb_m"), "{e}");
     // Not a person: a flat sheet of points far from any body.
     let mut rng = ChaCha8Rng::seed_from_u64(9);
     let sheet: Vec<Vec3> = (0..5000)
@@ -633,10 +643,17 @@ fn bad_input_errors_name_the_problem() {
         &o,
     )
     .unwrap_err();
-    assert!(
-        matches!(e, FitError::Implausible { .. }) && e.to_string().contains("scan → model mean"),
-        "{e}"
-    );
+    // Every try fails its residual check; the refusal carries the best fit.
+    match &e {
+        FitError::Rejected { best, attempts, .. } => {
+            assert!(!best.checks.passed);
+            assert!(best.checks.failed_ids().contains(&"residuals"), "{e}");
+            assert_eq!(*attempts, best.attempts.len());
+            assert!(*attempts >= 2, "{attempts} tries");
+        }
+        other => panic!("expected a refusal, got {other}"),
+    }
+    assert!(e.to_string().contains("scan → model mean"), "{e}");
 }
 
 /// The merged demo cloud and its ground-truth mesh.

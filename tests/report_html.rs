@@ -358,11 +358,30 @@ fn chromium_shows_the_one_shot_stillness_as_not_checked() {
         "not-checked row style missing"
     );
     // The summary counts the check that did not run apart from the passes.
-    let rows = dom.matches("<tr class=\"check ").count();
-    let passed = dom.matches("<tr class=\"check passed\">").count();
+    let quality = section(&dom, "checks");
+    let rows = quality.matches("<tr class=\"check ").count();
+    let passed = quality.matches("<tr class=\"check passed\">").count();
     assert_eq!(rows, 4, "four checks");
     assert!(
-        dom.contains(&format!("<p>{passed} of 4 checks passed")) && dom.contains("1 not checked"),
-        "{dom:.4000}"
+        quality.contains(&format!("<p>{passed} of 4 checks passed"))
+            && quality.contains("1 not checked"),
+        "{quality:.4000}"
     );
+    // The fit's self-check has its own section, each check in its state.
+    let fit = section(&dom, "fit-checks");
+    assert_eq!(fit.matches("<tr class=\"check ").count(), 6, "{fit}");
+    assert!(fit.contains("<td>limbs on scan</td>"), "{fit}");
+    assert_eq!(
+        fit.matches("<tr class=\"check failed\">").count(),
+        0,
+        "{fit}"
+    );
+}
+
+/// The `<section id="ID">` of a page, up to its end.
+fn section<'a>(dom: &'a str, id: &str) -> &'a str {
+    let open = format!("<section id=\"{id}\">");
+    let start = dom.find(&open).unwrap_or_else(|| panic!("no section {id}"));
+    let rest = &dom[start..];
+    &rest[..rest.find("</section>").unwrap_or(rest.len())]
 }

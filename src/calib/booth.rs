@@ -141,6 +141,7 @@ pub fn booth6(width: u32, height: u32) -> Rig {
         cameras,
         target: None,
         target_calibration: None,
+        front: None,
     }
 }
 

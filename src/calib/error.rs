@@ -44,6 +44,8 @@ pub enum ProblemKind {
     /// The calibration target (`target`) or the target-calibration record
     /// (`target_calibration`) holds an impossible value.
     Target,
+    /// `front` is not a finite horizontal unit vector.
+    Front,
 }
 
 /// One problem found by validation: which camera, which field, and what was

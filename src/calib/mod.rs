@@ -64,6 +64,12 @@ pub struct Rig {
     pub volume: BoothVolume,
     /// The floor plane.
     pub floor: Floor,
+    /// The booth's front: the horizontal direction (world, unit length) the
+    /// customer is asked to face. Absent: +Z ([`Rig::front_yaw_deg`] 0°).
+    /// The fit's facing trials centre on it and a customer facing away from
+    /// it is told so (docs/calibration.md, "The booth's front").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub front: Option<[f64; 3]>,
     /// The cameras, each with a unique id.
     pub cameras: Vec<Camera>,
     /// The calibration target (format version 2); absent: the default
@@ -209,6 +215,14 @@ pub struct ExtrinsicError {
 }
 
 impl Rig {
+    /// The booth's front as a yaw: degrees about +Y from +Z, positive towards
+    /// +X (the fit's facings count the same way); 0 without `front`.
+    pub fn front_yaw_deg(&self) -> f64 {
+        self.front
+            .filter(|f| f.iter().all(|v| v.is_finite()) && f[0].hypot(f[2]) > 0.0)
+            .map_or(0.0, |f| f[0].atan2(f[2]).to_degrees())
+    }
+
     /// The calibration target this rig names, else the default ball.
     pub fn calibration_target(&self) -> CalibrationTarget {
         self.target.unwrap_or_default()

@@ -132,6 +132,7 @@ pub fn ring6(width: u32, height: u32) -> Rig {
         cameras,
         target: None,
         target_calibration: None,
+        front: None,
     }
 }
 

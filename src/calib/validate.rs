@@ -74,6 +74,7 @@ impl Rig {
         check_target(self, &mut p);
         let volume_ok = check_volume(&self.volume, &mut p);
         check_floor(&self.floor, &mut p);
+        check_front(self.front, &mut p);
         if self.cameras.is_empty() {
             p.push(
                 ProblemKind::NoCameras,
@@ -250,6 +251,30 @@ fn check_volume(v: &BoothVolume, p: &mut Problems) -> bool {
         }
     }
     ok
+}
+
+/// Largest `|y|` of a unit `front` (≈ 1.1° from horizontal).
+pub const FRONT_MAX_TILT: f64 = 0.02;
+/// Largest `| |front| − 1 |`.
+pub const FRONT_LENGTH_TOLERANCE: f64 = 0.01;
+
+fn check_front(front: Option<[f64; 3]>, p: &mut Problems) {
+    let Some(f) = front else { return };
+    let length = (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt();
+    if !(f.iter().all(|v| v.is_finite())
+        && (length - 1.0).abs() <= FRONT_LENGTH_TOLERANCE
+        && f[1].abs() <= FRONT_MAX_TILT)
+    {
+        p.push(
+            ProblemKind::Front,
+            None,
+            "front".into(),
+            format!(
+                "the booth's front must be a horizontal unit vector [x, 0, z] (world, the direction the customer faces; +Z is [0, 0, 1]), got {f:?} (length {length:.3}, y {:.3})",
+                f[1]
+            ),
+        );
+    }
 }
 
 fn check_floor(f: &Floor, p: &mut Problems) {

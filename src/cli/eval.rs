@@ -1,5 +1,6 @@
 //! `scanbooth eval accuracy`: the booth's accuracy on the evaluation
-//! population (`scanbooth::eval::accuracy`), and `scanbooth eval
+//! population (`scanbooth::eval::accuracy`), `scanbooth eval robustness`
+//! (`super::robustness`), and `scanbooth eval
 //! generalization|variance|pose-invariance|clustering|all`: the paper's model
 //! evaluation (`scanbooth::eval`). Results as CSV, JSON and PNG in `--out`,
 //! progress on stderr, a summary on stdout.
@@ -34,6 +35,11 @@ pub enum EvalCommand {
     /// (per vertex, surface, canonical shape, ISO 20685-1 measurements,
     /// stature, facing, failures, times).
     Accuracy(AccuracyArgs),
+    /// Where the fit breaks: N cases over every built-in rig, whole-body
+    /// turns from −90° to 180°, the extreme band and one camera dropped or
+    /// broken, replayed as `scanbooth replay` does; counts flips, refusals
+    /// and warnings.
+    Robustness(super::robustness::RobustnessArgs),
     /// k-fold generalization curves of vertex, global, local and SCAPE.
     Generalization(PaperArgs),
     /// Total variance, posed vs pose-normalised.
@@ -140,6 +146,7 @@ enum EvalWhat {
 pub fn run(command: EvalCommand) -> Result<ExitCode, CliError> {
     let (what, args) = match command {
         EvalCommand::Accuracy(a) => return accuracy(&a),
+        EvalCommand::Robustness(a) => return super::robustness::robustness(&a),
         EvalCommand::Generalization(a) => (EvalWhat::Generalization, a),
         EvalCommand::Variance(a) => (EvalWhat::Variance, a),
         EvalCommand::PoseInvariance(a) => (EvalWhat::PoseInvariance, a),

@@ -18,6 +18,7 @@ mod model;
 mod register;
 mod replay;
 mod rig;
+mod robustness;
 mod session;
 mod synth;
 mod target;

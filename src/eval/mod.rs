@@ -27,6 +27,7 @@ pub mod generalization;
 pub mod output;
 pub mod plot;
 pub mod pose_invariance;
+pub mod robustness;
 pub mod variance;
 
 use crate::body::assets::BodyError;

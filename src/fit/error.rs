@@ -4,7 +4,7 @@ use crate::error::{Classify, ErrorClass};
 use crate::model::encoding::EncodingError;
 
 /// Why a fit could not be made.
-#[derive(Debug, thiserror::Error, PartialEq)]
+#[derive(Debug, thiserror::Error)]
 pub enum FitError {
     /// The scan has no points.
     #[error("fit input `scan.positions`: the cloud is empty; expected a merged booth cloud")]
@@ -63,7 +63,22 @@ pub enum FitError {
         /// What was measured against which bound.
         reason: String,
     },
+    /// Every fit tried failed a plausibility check ([`crate::fit::check`]).
+    #[error(
+        "the fit was refused after {attempts} tries: {reason} (check that the cloud is one person standing in the booth, world frame, +Y up, floor at y = 0, and that every camera saw them)"
+    )]
+    Rejected {
+        /// The failed checks of the best fit, in the operator's words.
+        reason: String,
+        /// Fits tried.
+        attempts: usize,
+        /// The best fit found (lowest score), to show what went wrong.
+        best: RejectedFit,
+    },
 }
+
+/// The best fit a refused fit found, for its diagnostic outputs.
+pub type RejectedFit = Box<crate::fit::FitResult>;
 
 impl From<EncodingError> for FitError {
     fn from(e: EncodingError) -> Self {

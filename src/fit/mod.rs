@@ -18,6 +18,7 @@
 //! +Z); the canonical mesh is the model's canonical pose (root head at the
 //! template's). Angles in radians unless a name says `_deg`.
 
+pub mod check;
 pub mod correspond;
 pub mod detail;
 pub mod error;
@@ -32,8 +33,8 @@ pub mod stats;
 pub use error::FitError;
 pub use prior::{JointLimits, PriorWeights};
 pub use schedule::{
-    FitOptions, FitResult, LimbChoice, StageKind, StageOptions, StageReport, Termination, fit_body,
-    fit_body_from, wrap_deg,
+    Attempt, AttemptCause, FitOptions, FitResult, LimbChoice, StageKind, StageOptions, StageReport,
+    Termination, fit_body, fit_body_from, fit_score, wrap_deg,
 };
 pub use stats::ResidualStats;
 

@@ -14,7 +14,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 /// Residuals of a fit (m).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct ResidualStats {
     /// Scan points measured (an even subsample of the cloud).
     pub scan_points: usize,

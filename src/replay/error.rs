@@ -31,6 +31,18 @@ pub enum ReplayError {
     /// The fit failed.
     #[error(transparent)]
     Fit(#[from] FitError),
+    /// Every fit tried failed its self-check; the best one's preview and
+    /// fit.json are in `out`.
+    #[error(
+        "{source}; what the fit found is in {}: preview.png and fit.json (verdict `rejected`, every check)",
+        out.display()
+    )]
+    Rejected {
+        /// The output folder holding the diagnostics.
+        out: PathBuf,
+        /// The fit's refusal.
+        source: FitError,
+    },
     /// The optional refinement failed.
     #[error(transparent)]
     Refine(#[from] RefineError),
@@ -78,6 +90,7 @@ impl Classify for ReplayError {
             ReplayError::Merge(e) => e.class(),
             ReplayError::Model(e) => e.class(),
             ReplayError::Fit(e) => e.class(),
+            ReplayError::Rejected { source, .. } => source.class(),
             ReplayError::Refine(e) => e.class(),
             ReplayError::Encoding(e) => e.class(),
             ReplayError::Measure(e) => e.class(),

@@ -38,7 +38,7 @@ use serde_json::{Value, json};
 use crate::depth::ProcessOptions;
 use crate::fit::detail::{Detail, DetailOptions, detail};
 use crate::fit::refine::{RefineOptions, Refined, refine};
-use crate::fit::{FitModel, FitOptions, FitResult, fit_body};
+use crate::fit::{AttemptCause, FitError, FitModel, FitOptions, FitResult, fit_body};
 use crate::geom::PointCloud;
 use crate::io::obj::encode_obj;
 use crate::io::ply::{PlyEncoding, encode_cloud_ply, encode_mesh_ply};
@@ -54,6 +54,7 @@ use crate::report::CaptureSummary;
 mod error;
 mod files;
 mod outputs;
+mod rejected;
 pub use error::ReplayError;
 use files::{ensure_out, ms, write_file};
 use outputs::measure_and_write;
@@ -225,6 +226,14 @@ pub fn replay_session(
         });
     }
     let rig = &session.manifest().rig;
+    // The fit centres its facings on the booth's front of the session's rig.
+    let options = &ReplayOptions {
+        fit: FitOptions {
+            front_deg: rig.front_yaw_deg(),
+            ..options.fit.clone()
+        },
+        ..options.clone()
+    };
     let fixed = options
         .fixed
         .unwrap_or_else(|| rig.cameras.first().map_or(0, |c| c.id));
@@ -372,7 +381,22 @@ fn run(
         }),
         _ => Cow::Borrowed(&options.fit),
     };
-    let fit = fit_body(&fm, cloud, &fit_options)?;
+    let fit = match fit_body(&fm, cloud, &fit_options) {
+        Ok(fit) => fit,
+        // A refused fit still shows what it found (rejected.rs).
+        Err(e @ FitError::Rejected { .. }) => {
+            return Err(rejected::write_rejected(
+                model,
+                cloud,
+                out,
+                options,
+                &source,
+                &notes.warnings,
+                e,
+            ));
+        }
+        Err(e) => return Err(e.into()),
+    };
     let fit_ms = ms(t);
     let t = Instant::now();
     let refined = match &options.refine {
@@ -458,7 +482,7 @@ fn run(
         }
     }
     let mut warnings = notes.warnings;
-    warnings.extend(self::warnings(&fit));
+    warnings.extend(self::warnings(&fit, options.fit.front_deg));
     warnings.extend(detail_warning);
     let mut timings = Timings {
         merge_ms,
@@ -568,7 +592,7 @@ pub const WARN_MODEL_TO_SCAN_P95: f64 = 0.025;
 /// customer standing the wrong way round, and said so.
 pub const WARN_FACING_DEG: f64 = 90.0;
 
-fn warnings(fit: &FitResult) -> Vec<String> {
+fn warnings(fit: &FitResult, front_deg: f64) -> Vec<String> {
     let mut w = Vec::new();
     let r = &fit.residuals;
     if r.inlier_fraction < WARN_INLIER_FRACTION {
@@ -578,11 +602,28 @@ fn warnings(fit: &FitResult) -> Vec<String> {
             1e3 * r.inlier_threshold
         ));
     }
-    let facing = crate::fit::wrap_deg(fit.facing_deg);
+    let facing = crate::fit::wrap_deg(fit.facing_deg - front_deg);
     if facing.abs() > WARN_FACING_DEG {
         w.push(format!(
             "the customer stood with the back to the booth's front (the fit kept the facing {facing:.0}° from it): the body was fitted that way round; ask them to face the front next time"
         ));
+    }
+    if let Some(kept) = fit.attempts.iter().find(|a| a.kept) {
+        let first = fit.attempts.first();
+        match kept.cause {
+            AttemptCause::First => {}
+            AttemptCause::FailedCheck => w.push(format!(
+                "the first fit failed its self-check ({}): the fit from facing {:.0}° passed and was kept",
+                first.map_or(String::new(), |a| a.failed.join(", ")),
+                crate::fit::wrap_deg(kept.facing_deg)
+            )),
+            AttemptCause::RivalFacing => w.push(format!(
+                "the scan's feet did not show which way the customer faced: fits facing {:.0}° and {:.0}° were compared and the closer kept ({:.0}°)",
+                first.map_or(f64::NAN, |a| crate::fit::wrap_deg(a.facing_deg)),
+                crate::fit::wrap_deg(kept.facing_deg),
+                crate::fit::wrap_deg(kept.facing_deg)
+            )),
+        }
     }
     if r.model_to_scan_p95 > WARN_MODEL_TO_SCAN_P95 {
         w.push(format!(
@@ -614,6 +655,9 @@ fn fit_json(
             "source": meta.source,
         },
         "input": source,
+        "verdict": if fit.checks.passed { "accepted" } else { "rejected" },
+        "checks": fit.checks,
+        "attempts": fit.attempts,
         "facing_deg": fit.facing_deg,
         "facing": {
             "trials_deg_score": fit.facing_scores,
@@ -645,6 +689,25 @@ fn fit_json(
         "timings_ms": timings,
         "warnings": warnings,
     })
+}
+
+/// The fit's self-check as report.html lists it.
+fn fit_report_checks(checks: &crate::fit::check::FitChecks) -> Vec<crate::report::ReportCheck> {
+    use crate::fit::check::CheckVerdict;
+    use crate::report::{CheckState, ReportCheck};
+    checks
+        .checks
+        .iter()
+        .map(|c| ReportCheck {
+            name: c.id.replace('_', " "),
+            state: match c.verdict {
+                CheckVerdict::Pass => CheckState::Passed,
+                CheckVerdict::Fail => CheckState::Failed,
+                CheckVerdict::NotChecked => CheckState::NotChecked,
+            },
+            message: c.message.clone(),
+        })
+        .collect()
 }
 
 /// The quality gate's verdicts as report.html lists them: passed, failed
@@ -748,6 +811,7 @@ fn write_report(
         merge: parts.merge,
         warnings: parts.warnings.to_vec(),
         checks: report_checks(parts.quality),
+        fit_checks: fit_report_checks(&parts.fit.checks),
     });
     let path = out.join(REPORT_FILE);
     write_file(&path, html.as_bytes())?;

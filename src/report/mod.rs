@@ -137,4 +137,6 @@ pub struct ReportInput<'a> {
     pub warnings: Vec<String>,
     /// The capture quality checks (empty when none were run).
     pub checks: Vec<ReportCheck>,
+    /// The fit's self-check (`crate::fit::check`; empty: none shown).
+    pub fit_checks: Vec<ReportCheck>,
 }

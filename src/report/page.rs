@@ -61,6 +61,7 @@ pub fn render_report_html(input: &ReportInput) -> String {
     header(&mut h, input);
     warnings(&mut h, &input.warnings);
     checks(&mut h, &input.checks);
+    fit_checks(&mut h, &input.fit_checks);
     measurements(&mut h, input);
     renders(&mut h, input);
     fit_quality(&mut h, input);
@@ -123,9 +124,26 @@ fn warnings(h: &mut String, list: &[String]) {
 /// The quality checks: a summary line (how many passed, failed, were not
 /// checked) and one row per check, each in its own state.
 fn checks(h: &mut String, list: &[ReportCheck]) {
-    h.push_str("<section id=\"checks\">\n<h2>Quality checks</h2>\n");
+    check_section(
+        h,
+        "checks",
+        "Quality checks",
+        list,
+        "No quality checks were run for this capture.",
+    );
+}
+
+/// The fit's self-check, in the same form as the quality checks.
+fn fit_checks(h: &mut String, list: &[ReportCheck]) {
+    if !list.is_empty() {
+        check_section(h, "fit-checks", "Fit self-check", list, "");
+    }
+}
+
+fn check_section(h: &mut String, id: &str, title: &str, list: &[ReportCheck], none: &str) {
+    let _ = writeln!(h, "<section id=\"{id}\">\n<h2>{title}</h2>");
     if list.is_empty() {
-        h.push_str("<p class=\"note\">No quality checks were run for this capture.</p>\n");
+        let _ = writeln!(h, "<p class=\"note\">{none}</p>");
     } else {
         let count = |state| list.iter().filter(|c| c.state == state).count();
         let mut summary = format!(
@@ -418,6 +436,7 @@ mod tests {
             merge: None,
             warnings,
             checks,
+            fit_checks: Vec::new(),
         })
     }
 

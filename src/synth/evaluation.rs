@@ -264,6 +264,20 @@ impl<'g> EvalGenerator<'g> {
         band: EvalBand,
         index: usize,
     ) -> Result<EvalSubject, PoseError> {
+        self.subject_turned(seed, band, index, None)
+    }
+
+    /// [`EvalGenerator::subject`] with the whole body turned `turn_deg` from
+    /// the booth's front (degrees about +Y, to the body's left) instead of
+    /// the drawn turn: the same body and every other pose angle, for the
+    /// robustness sweep. `None`: the drawn turn.
+    pub fn subject_turned(
+        &self,
+        seed: u64,
+        band: EvalBand,
+        index: usize,
+        turn_deg: Option<f64>,
+    ) -> Result<EvalSubject, PoseError> {
         let mut rng = person_rng(seed, band, index);
         let draw = draw_macros(&mut rng, band);
         let details = draw_details(&mut rng, &self.details);
@@ -302,6 +316,13 @@ impl<'g> EvalGenerator<'g> {
         let mut attempt = 0;
         let (pose_draw, mesh, canonical, clearance_m) = loop {
             let mut pose_draw = draw_pose(&mut pose_rng);
+            if let Some(turn) = turn_deg {
+                pose_draw.pose.body_turn = turn;
+                pose_draw.tags.retain(|t| t != "turned");
+                if turn.abs() > 20.0 {
+                    pose_draw.tags.push("turned".to_string());
+                }
+            }
             if attempt >= 4 {
                 let k = (attempt - 3) as f64;
                 for side in 0..2 {

@@ -88,6 +88,7 @@ pub fn small_rig(n: u16, width: u32, height: u32, focal_px: f64) -> Rig {
         cameras: (0..n).map(camera).collect(),
         target: None,
         target_calibration: None,
+        front: None,
     }
 }
 pub mod mock;

@@ -52,6 +52,12 @@ pub fn people_csv(run: &AccuracyRun) -> Csv {
         "fit_ms",
         "replay_ms",
         "warnings",
+        "attempts",
+        "first_failed_checks",
+        "check_stature_mm",
+        "check_floor_mm",
+        "check_left_right_mm",
+        "check_limbs_mm",
     ]);
     for s in &run.people {
         let p = &s.person;
@@ -71,7 +77,7 @@ pub fn people_csv(run: &AccuracyRun) -> Csv {
                 row.extend(["failed".to_string(), exit_code.to_string(), text(message)]);
                 row.extend(std::iter::repeat_n(String::new(), 15));
                 row.push(cell(s.synth_ms));
-                row.extend(std::iter::repeat_n(String::new(), 4));
+                row.extend(std::iter::repeat_n(String::new(), 4 + 6));
             }
             super::score::Outcome::Fitted(f) => {
                 let f: &FitScore = f;
@@ -99,7 +105,21 @@ pub fn people_csv(run: &AccuracyRun) -> Csv {
                     cell(f.timings.fit_ms),
                     cell(f.timings.total_ms),
                     f.warnings.len().to_string(),
+                    f.attempts.len().to_string(),
+                    f.attempts
+                        .first()
+                        .map_or(String::new(), |a| a.failed.join(" ")),
                 ]);
+                for id in ["stature", "floor", "left_right", "limbs_on_scan"] {
+                    row.push(
+                        f.checks
+                            .checks
+                            .iter()
+                            .find(|c| c.id == id)
+                            .and_then(|c| c.measured)
+                            .map_or(String::new(), cell),
+                    );
+                }
             }
         }
         csv.push(row);

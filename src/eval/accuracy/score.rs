@@ -36,6 +36,8 @@
 //!
 //! Units: millimetres and degrees in the score (the field names say so).
 
+use crate::fit::Attempt;
+use crate::fit::check::FitChecks;
 use crate::geom::TriMesh;
 use crate::geom::align::rigid_fit;
 use crate::measure::accuracy::compare;
@@ -166,6 +168,11 @@ pub struct FitScore {
     pub timings: Timings,
     /// The replay's warnings.
     pub warnings: Vec<String>,
+    /// The kept fit's self-check.
+    pub checks: FitChecks,
+    /// Every fit the replay ran (the first, the retries), the kept one
+    /// marked.
+    pub attempts: Vec<Attempt>,
 }
 
 /// How one replay ended.
@@ -351,6 +358,8 @@ pub fn score_fit(report: &BodyReport, truth: &Truth<'_>, trunk: &[usize]) -> Fit
         worse_than_model_share,
         timings: report.timings.clone(),
         warnings: report.warnings.clone(),
+        checks: report.fit.checks.clone(),
+        attempts: report.fit.attempts.clone(),
     }
 }
 

@@ -27,10 +27,14 @@
 //! concurrently; their results are compared in option order, so the fit
 //! does not depend on the scheduling.
 
+mod facing;
+mod floor;
 mod limbs;
 mod options;
 mod start;
 
+pub use facing::{Attempt, AttemptCause, RETRY_APART_DEG, fit_score, wrap_deg};
+use facing::{facing_trials, with_retries};
 pub use limbs::LimbChoice;
 use options::check_options;
 pub use options::{
@@ -40,9 +44,10 @@ pub use options::{
 };
 
 use super::FitModel;
+use super::check::{CheckInput, FitChecks, PartLabels, feet_shown, self_check};
 use super::correspond::{PairOptions, Pairs, ScanData, make_pairs_with};
 use super::error::FitError;
-use super::evidence::{FeetEvidence, feet_facing};
+use super::evidence::{FEET_HIGH_M, FeetEvidence, feet_facing};
 use super::jacobian::{Evaluator, FitState, ParamLayout};
 use super::lm::{add_priors, damped_step, data_normal_equations};
 use super::prior::{AxisRanges, PriorWeights, prior_energy, prior_residuals};
@@ -130,6 +135,12 @@ pub struct FitResult {
     pub canonical_mesh: TriMesh,
     /// Residual statistics of the scan-pose mesh against the scan.
     pub residuals: ResidualStats,
+    /// The plausibility self-check of this fit ([`crate::fit::check`]).
+    pub checks: FitChecks,
+    /// Every fit run for this result, the kept one marked (the first, and
+    /// the retries from other facings: [`facing`]); empty from
+    /// [`fit_body_from`].
+    pub attempts: Vec<Attempt>,
     /// Per stage of the kept facing (and kept pose-stage kernel).
     pub stages: Vec<StageReport>,
     /// Pose-stage kernel scales tried `(scale, model → scan mean m)`, the
@@ -213,6 +224,8 @@ struct Problem<'e, 'a> {
     sample_weights: Vec<f64>,
     free_bones: Vec<usize>,
     limits: Vec<AxisRanges>,
+    /// `w_floor` of the floor term ([`floor`]); 0 when it is off.
+    floor_weight: f64,
     options: &'e FitOptions,
 }
 
@@ -308,7 +321,14 @@ impl Problem<'_, '_> {
             let (mut ne, e_data) = data_normal_equations(self.ev, &posed, &layout, &pairs);
             let priors = prior_residuals(self.ev, &posed, &layout, &self.limits, &weights);
             add_priors(&mut ne, &priors);
-            let e0 = e_data + prior_energy(&priors);
+            let floor = self.floor_contact(&posed, &positions, &layout);
+            let floor_vertex = floor.as_ref().map(|(i, _)| *i);
+            if let Some((_, r)) = &floor {
+                add_priors(&mut ne, std::slice::from_ref(r));
+            }
+            let e0 = e_data
+                + prior_energy(&priors)
+                + floor.as_ref().map_or(0.0, |(_, r)| r.value * r.value);
             let mut accepted = None;
             for _ in 0..8 {
                 let Some(step) = damped_step(&ne, lambda) else {
@@ -317,7 +337,7 @@ impl Problem<'_, '_> {
                 };
                 let cand = self.ev.apply_step(state, &posed, &layout, step.as_slice());
                 let e1 = self
-                    .energy(&cand, &pairs, &layout, &weights)
+                    .energy(&cand, &pairs, &layout, &weights, floor_vertex)
                     .unwrap_or(f64::INFINITY);
                 if e1 < e0 {
                     lambda = (lambda / 3.0).max(1e-9);
@@ -369,6 +389,7 @@ impl Problem<'_, '_> {
         pairs: &Pairs,
         layout: &ParamLayout,
         weights: &PriorWeights,
+        floor_vertex: Option<usize>,
     ) -> Result<f64, FitError> {
         let posed = self.ev.pose(state)?;
         let positions: Vec<DVec3> = pairs
@@ -377,7 +398,9 @@ impl Problem<'_, '_> {
             .map(|&i| self.ev.vertex(&posed, i))
             .collect();
         let priors = prior_residuals(self.ev, &posed, layout, &self.limits, weights);
-        Ok(pairs.energy(&positions) + prior_energy(&priors))
+        Ok(pairs.energy(&positions)
+            + prior_energy(&priors)
+            + self.floor_energy(&posed, floor_vertex))
     }
 
     /// Truncated score of a state (module docs).
@@ -437,10 +460,16 @@ impl Problem<'_, '_> {
         let verts = self.ev.vertices(&posed);
         let (lo, hi) = bounds(verts.iter().copied());
         let (slo, shi) = bounds(self.scan.positions.iter().map(|p| p.as_dvec3()));
+        // In x and z the scan's extent above the feet band, trimmed to its
+        // 1st-99th percentiles: flying pixels and floor remnants spread
+        // tens of centimetres around the feet (a time-of-flight camera's
+        // multipath) and would move the start off the body.
+        let (cx, cz) = trimmed_centre(&self.scan.positions, FEET_HIGH_M)
+            .unwrap_or((0.5 * (slo.x + shi.x), 0.5 * (slo.z + shi.z)));
         let shift = DVec3::new(
-            0.5 * (slo.x + shi.x) - 0.5 * (lo.x + hi.x),
+            cx - 0.5 * (lo.x + hi.x),
             slo.y - lo.y,
-            0.5 * (slo.z + shi.z) - 0.5 * (lo.z + hi.z),
+            cz - 0.5 * (lo.z + hi.z),
         );
         state.pose.root_head += shift;
         Ok(state)
@@ -512,39 +541,23 @@ fn region_weights(ev: &Evaluator<'_>, samples: &[usize], weights: &[(String, f64
         .collect()
 }
 
-/// The facing trials' starts (degrees about +Y): around the feet's
-/// evidence ± `spread`, ± 2 × `spread` when the feet disagree by more than
-/// [`FEET_AGREEMENT_DEG`]; feet that point apart by more than
-/// [`FEET_UNRELIABLE_DEG`] are no evidence of the exact facing (at 160×120 a
-/// foot is a few dozen noisy points) and the trials fan out ± 2 × `spread`
-/// around the booth's front (0°), which the customer is asked to face, plus
-/// 180° ± `spread` when their sum still points more than 90° from the front;
-/// `fallback` without evidence.
-fn facing_trials(evidence: Option<&FeetEvidence>, spread: f64, fallback: &[f64]) -> Vec<f64> {
-    let fan =
-        |centre: f64, ks: &[f64]| -> Vec<f64> { ks.iter().map(|k| centre + k * spread).collect() };
-    match evidence {
-        Some(e) if e.disagreement_deg <= FEET_AGREEMENT_DEG => fan(e.yaw_deg, &[-1.0, 0.0, 1.0]),
-        Some(e) if e.disagreement_deg <= FEET_UNRELIABLE_DEG => {
-            fan(e.yaw_deg, &[-2.0, -1.0, 0.0, 1.0, 2.0])
-        }
-        // Unreliable feet that still point backwards add the half-turn fan:
-        // a customer with the back to the booth's front is fitted facing
-        // the way they stand when the energy says so.
-        Some(e) if wrap_deg(e.yaw_deg).abs() > 90.0 => {
-            let mut trials = fan(0.0, &[-2.0, -1.0, 0.0, 1.0, 2.0]);
-            trials.extend(fan(180.0, &[-1.0, 0.0, 1.0]));
-            trials
-        }
-        Some(_) => fan(0.0, &[-2.0, -1.0, 0.0, 1.0, 2.0]),
-        None => fallback.to_vec(),
+/// The midpoints in x and z of the 1st and 99th percentiles of the points
+/// higher than `above` (m); `None` with fewer than 100 such points.
+fn trimmed_centre(points: &[Vec3], above: f64) -> Option<(f64, f64)> {
+    let (mut xs, mut zs): (Vec<f64>, Vec<f64>) = points
+        .iter()
+        .filter(|p| p.is_finite() && f64::from(p.y) > above)
+        .map(|p| (f64::from(p.x), f64::from(p.z)))
+        .unzip();
+    if xs.len() < 100 {
+        return None;
     }
-}
-
-/// `deg` wrapped into (−180°, 180°].
-pub fn wrap_deg(deg: f64) -> f64 {
-    let w = deg.rem_euclid(360.0);
-    if w > 180.0 { w - 360.0 } else { w }
+    let mid = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        let n = v.len() - 1;
+        0.5 * (v[n / 100] + v[n - n / 100])
+    };
+    Some((mid(&mut xs), mid(&mut zs)))
 }
 
 fn bounds(points: impl Iterator<Item = DVec3>) -> (DVec3, DVec3) {
@@ -555,17 +568,21 @@ fn bounds(points: impl Iterator<Item = DVec3>) -> (DVec3, DVec3) {
 }
 
 /// Fits `model` to `scan` (a merged booth cloud with normals, world m, +Y
-/// up, floor at y = 0) with `options` (module docs). Errors: an empty
-/// cloud, missing or wrong-count normals, NaN/∞ values, model parts that
-/// disagree, bad options, and a result that is not plausible (scan → model
-/// mean above [`FitOptions::plausible_mean`] or inliers below
-/// [`FitOptions::plausible_inliers`]).
+/// up, floor at y = 0) with `options` (module docs), self-checks the result
+/// ([`crate::fit::check`]) and fits again from other facings when a check
+/// fails or the facing is uncertain ([`facing`]). Errors: an empty cloud,
+/// missing or wrong-count normals, NaN/∞ values, model parts that
+/// disagree, bad options, and [`FitError::Rejected`] when no fit passes
+/// every check (it carries the best one found).
 pub fn fit_body(
     model: &FitModel<'_>,
     scan: &PointCloud,
     options: &FitOptions,
 ) -> Result<FitResult, FitError> {
-    fit_impl(model, scan, options, None)
+    let first = fit_impl(model, scan, options, None, None)?;
+    with_retries(first, options, |facing| {
+        fit_impl(model, scan, options, None, Some(facing))
+    })
 }
 
 /// Like [`fit_body`] but from a given start state (world m, β in standard
@@ -579,14 +596,27 @@ pub fn fit_body_from(
     options: &FitOptions,
     start: &FitState,
 ) -> Result<FitResult, FitError> {
-    fit_impl(model, scan, options, Some(start))
+    let fit = fit_impl(model, scan, options, Some(start), None)?;
+    if fit.checks.passed {
+        Ok(fit)
+    } else {
+        Err(FitError::Rejected {
+            reason: fit.checks.failures(),
+            attempts: 1,
+            best: Box::new(fit),
+        })
+    }
 }
 
+/// The fit from the facing trials, from `start` (no trials), or from the one
+/// `forced` facing (degrees from +Z; a retry: the feet's evidence is still
+/// taken, for the checks).
 fn fit_impl(
     model: &FitModel<'_>,
     scan: &PointCloud,
     options: &FitOptions,
     start: Option<&FitState>,
+    forced: Option<f64>,
 ) -> Result<FitResult, FitError> {
     let t0 = Instant::now();
     let normals = check_scan(scan)?;
@@ -626,6 +656,11 @@ fn fit_impl(
         samples,
         free_bones,
         limits: options.limits.resolve(&emb.bone_names),
+        floor_weight: if feet_shown(&scan.positions) {
+            options.floor_weight
+        } else {
+            0.0
+        },
         options,
     };
     if options.stature_start && start.is_none() {
@@ -638,11 +673,15 @@ fn fit_impl(
     };
     // Feet that disagree (one foot turned out, a foot off the floor) give a
     // wider fan of trials.
-    let facings = facing_trials(
-        facing_evidence.as_ref(),
-        options.facing_spread_deg,
-        &options.facings_deg,
-    );
+    let facings = match forced {
+        Some(f) => vec![f],
+        None => facing_trials(
+            facing_evidence.as_ref(),
+            options.facing_spread_deg,
+            &options.facings_deg,
+            options.front_deg,
+        ),
+    };
     // Facings: a short first stage from each; keep the best score.
     let first = &options.stages[0];
     let trial = StageOptions {
@@ -873,20 +912,21 @@ fn fit_impl(
         beta: state.beta.clone(),
     };
     let canonical_positions = ev.vertices(&ev.pose(&canonical_state)?);
-    if !(residuals.scan_to_model_mean <= options.plausible_mean
-        && residuals.inlier_fraction >= options.plausible_inliers)
-    {
-        return Err(FitError::Implausible {
-            reason: format!(
-                "scan → model mean {:.1} mm (bound {:.1} mm), inlier fraction {:.2} within {:.0} mm (bound {:.2})",
-                residuals.scan_to_model_mean * 1e3,
-                options.plausible_mean * 1e3,
-                residuals.inlier_fraction,
-                options.inlier_threshold * 1e3,
-                options.plausible_inliers
-            ),
-        });
-    }
+    let t_check = Instant::now();
+    let labels = PartLabels::new(model);
+    let mut checks = self_check(
+        &CheckInput {
+            scan: &scan.positions,
+            tree: &problem.scan.tree,
+            posed: &scan_positions,
+            canonical: &canonical_positions,
+            residuals: &residuals,
+            feet: facing_evidence.as_ref(),
+            labels: &labels,
+        },
+        options,
+    );
+    checks.time_ms = t_check.elapsed().as_secs_f64() * 1e3;
     let to_mesh = |p: &[DVec3]| {
         TriMesh::new(
             p.iter().map(|v| v.as_vec3()).collect(),
@@ -908,6 +948,8 @@ fn fit_impl(
         scan_mesh: to_mesh(&scan_positions),
         canonical_mesh: to_mesh(&canonical_positions),
         residuals,
+        checks,
+        attempts: Vec::new(),
         stages,
         pose_kernel_scores,
         runs: run_reports,
@@ -921,40 +963,6 @@ fn fit_impl(
 #[cfg(test)]
 mod tests {
 
-    use super::{FeetEvidence, facing_trials};
-
-    #[test]
-    fn facing_trials_follow_reliable_feet_and_the_front_otherwise() {
-        let feet = |yaw_deg: f64, disagreement_deg: f64| FeetEvidence {
-            yaw_deg,
-            disagreement_deg,
-            offset_m: 0.1,
-            points: 300,
-        };
-        let fallback = [0.0, 90.0, 180.0, 270.0];
-        assert_eq!(
-            facing_trials(Some(&feet(170.0, 10.0)), 25.0, &fallback),
-            [145.0, 170.0, 195.0]
-        );
-        assert_eq!(
-            facing_trials(Some(&feet(170.0, 50.0)), 25.0, &fallback),
-            [120.0, 145.0, 170.0, 195.0, 220.0]
-        );
-        // Feet 160° apart: no evidence of the exact facing, the fan is
-        // around the booth's front, and their sum pointing backwards adds
-        // the half turn.
-        assert_eq!(
-            facing_trials(Some(&feet(170.0, 160.0)), 25.0, &fallback),
-            [-50.0, -25.0, 0.0, 25.0, 50.0, 155.0, 180.0, 205.0]
-        );
-        assert_eq!(
-            facing_trials(Some(&feet(-80.0, 160.0)), 25.0, &fallback),
-            [-50.0, -25.0, 0.0, 25.0, 50.0]
-        );
-        assert_eq!(wrap_deg(270.0), -90.0);
-        assert_eq!(wrap_deg(-190.0), 170.0);
-        assert_eq!(facing_trials(None, 25.0, &fallback), fallback);
-    }
     use super::*;
 
     #[test]

@@ -1,6 +1,7 @@
 //! The fit's options: the schedule's stages, every weight and bound, the
 //! measured defaults, and their validation (errors name the field).
 
+use super::super::check::CheckOptions;
 use super::super::error::FitError;
 use super::super::prior::{JointLimits, PriorWeights};
 use glam::DQuat;
@@ -81,9 +82,15 @@ pub struct FitOptions {
     pub start_rotations: Option<Vec<DQuat>>,
     /// Joint limits of the pose prior.
     pub limits: JointLimits,
-    /// Facings about +Y tried at the start (degrees; 0 = facing +Z) when
-    /// the scan gives no evidence of its own ([`FitOptions::facing_evidence`]).
+    /// Facings about +Y tried at the start (degrees from the booth's front
+    /// [`FitOptions::front_deg`]) when the scan gives no evidence of its own
+    /// ([`FitOptions::facing_evidence`]).
     pub facings_deg: Vec<f64>,
+    /// The booth's front: the facing the customer is asked to take (degrees
+    /// about +Y from +Z, positive towards +X; the rig's
+    /// [`crate::calib::Rig::front_yaw_deg`]). Facings reported by the fit
+    /// are absolute (from +Z).
+    pub front_deg: f64,
     /// Take the facing from the feet ([`crate::fit::evidence`]): when the scan
     /// shows two feet, the trials are the feet's yaw and that yaw
     /// ± [`FitOptions::facing_spread_deg`] instead of
@@ -163,6 +170,12 @@ pub struct FitOptions {
     pub plausible_mean: f64,
     /// ... or the inlier fraction is below this.
     pub plausible_inliers: f64,
+    /// `w_floor` of the floor-contact term (the body's lowest point held to
+    /// the booth's floor, [`super::floor`]); 0 turns it off.
+    pub floor_weight: f64,
+    /// The plausibility self-check's bounds and retries
+    /// ([`crate::fit::check`]).
+    pub checks: CheckOptions,
 }
 
 /// The default [`FitOptions::shape_prior_points_ref`]: the six-view
@@ -257,6 +270,7 @@ impl Default for FitOptions {
             start_rotations: None,
             limits: JointLimits::default(),
             facings_deg: vec![0.0, 90.0, 180.0, 270.0],
+            front_deg: 0.0,
             facing_evidence: true,
             facing_spread_deg: 25.0,
             stature_start: true,
@@ -304,6 +318,8 @@ impl Default for FitOptions {
             inlier_threshold: 0.01,
             plausible_mean: 0.03,
             plausible_inliers: 0.5,
+            floor_weight: 25.0,
+            checks: CheckOptions::default(),
         }
     }
 }
@@ -351,10 +367,23 @@ pub(super) fn check_options(o: &FitOptions) -> Result<(), FitError> {
         ("facing_tau", o.facing_tau),
         ("inlier_threshold", o.inlier_threshold),
         ("step_tolerance", o.step_tolerance),
+        ("checks.short_m", o.checks.short_m),
+        ("checks.tall_m", o.checks.tall_m),
+        ("checks.floor_m", o.checks.floor_m),
+        ("checks.facing_deg", o.checks.facing_deg),
+        ("checks.swap_m", o.checks.swap_m),
+        ("checks.limb_m", o.checks.limb_m),
     ] {
         if !pos(v) {
             return bad(name.into(), "a positive finite number", v.to_string());
         }
+    }
+    if !(o.checks.rival_margin.is_finite() && o.checks.rival_margin >= 0.0) {
+        return bad(
+            "checks.rival_margin".into(),
+            "a finite number ≥ 0",
+            o.checks.rival_margin.to_string(),
+        );
     }
     if !(o.energy_tolerance.is_finite() && o.energy_tolerance >= 0.0) {
         return bad(
@@ -375,6 +404,20 @@ pub(super) fn check_options(o: &FitOptions) -> Result<(), FitError> {
             "shape_prior_points_ref".into(),
             "a positive finite point count or none",
             r.to_string(),
+        );
+    }
+    if !(o.floor_weight.is_finite() && o.floor_weight >= 0.0) {
+        return bad(
+            "floor_weight".into(),
+            "a finite weight ≥ 0",
+            o.floor_weight.to_string(),
+        );
+    }
+    if !o.front_deg.is_finite() {
+        return bad(
+            "front_deg".into(),
+            "a finite angle (degrees)",
+            o.front_deg.to_string(),
         );
     }
     if !(o.facing_spread_deg.is_finite() && (0.0..=90.0).contains(&o.facing_spread_deg)) {

@@ -1,0 +1,327 @@
+//! The facing trials' starts, and the fits tried again from other facings
+//! when the kept one fails its self-check ([`crate::fit::check`]) or when
+//! nothing in the scan says which way the customer faces.
+//!
+//! **Retries.** After the first fit, while fewer than
+//! [`CheckOptions::retries`] further fits have run:
+//!
+//! - when no fit so far passes every check, the next start is the
+//!   best-scored facing trial at least [`RETRY_APART_DEG`] from every facing
+//!   fitted so far, else the first fit's half turn;
+//! - when the first fit passes but the scan's feet give no reliable facing
+//!   (none, or pointing more than [`FEET_UNRELIABLE_DEG`] apart) and a trial
+//!   at least 90° from the kept one scored within
+//!   [`CheckOptions::rival_margin`] of it (a back and a front the trials
+//!   could not tell apart), that rival is fitted too.
+//!
+//! Of the fits that pass every check the one with the lowest
+//! [`fit_score`] is kept; when none passes, the fit is refused
+//! ([`FitError::Rejected`]) carrying the lowest-scoring one, so the caller
+//! can show the operator what was found.
+
+use super::{FEET_AGREEMENT_DEG, FEET_UNRELIABLE_DEG, FitOptions, FitResult};
+use crate::fit::check::CheckOptions;
+use crate::fit::error::FitError;
+use crate::fit::evidence::FeetEvidence;
+use serde::Serialize;
+
+/// A retry starts at least this far (degrees) from every facing fitted.
+pub const RETRY_APART_DEG: f64 = 60.0;
+
+/// Why a fit was run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AttemptCause {
+    /// The first fit, from the facing trials.
+    First,
+    /// Every fit before it failed a check.
+    FailedCheck,
+    /// The feet gave no facing and this start scored as well as the kept.
+    RivalFacing,
+}
+
+/// One fit [`crate::fit::fit_body`] ran.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Attempt {
+    /// Where it started (degrees about +Y from the booth's front).
+    pub facing_deg: f64,
+    /// Why it ran.
+    pub cause: AttemptCause,
+    /// Its [`fit_score`] (m).
+    pub score: f64,
+    /// The checks it failed (ids).
+    pub failed: Vec<&'static str>,
+    /// Whether it is the fit returned.
+    pub kept: bool,
+    /// Its wall time (ms).
+    pub time_ms: f64,
+}
+
+/// How well a fit matches its scan, both ways: scan → model mean plus
+/// model → scan mean (m). Compares fits of one scan from different starts.
+pub fn fit_score(fit: &FitResult) -> f64 {
+    fit.residuals.scan_to_model_mean + fit.residuals.model_to_scan_mean
+}
+
+/// The facing trials' starts (degrees about +Y): around the feet's
+/// evidence ± `spread`, ± 2 × `spread` when the feet disagree by more than
+/// [`FEET_AGREEMENT_DEG`]; feet that point apart by more than
+/// [`FEET_UNRELIABLE_DEG`] are no evidence of the exact facing (at 160×120 a
+/// foot is a few dozen noisy points) and the trials fan out ± 2 × `spread`
+/// around the booth's front (0°), which the customer is asked to face, plus
+/// 180° ± `spread` when their sum still points more than 90° from the front;
+/// `fallback` without evidence.
+pub(super) fn facing_trials(
+    evidence: Option<&FeetEvidence>,
+    spread: f64,
+    fallback: &[f64],
+    front: f64,
+) -> Vec<f64> {
+    let fan =
+        |centre: f64, ks: &[f64]| -> Vec<f64> { ks.iter().map(|k| centre + k * spread).collect() };
+    match evidence {
+        Some(e) if e.disagreement_deg <= FEET_AGREEMENT_DEG => fan(e.yaw_deg, &[-1.0, 0.0, 1.0]),
+        Some(e) if e.disagreement_deg <= FEET_UNRELIABLE_DEG => {
+            fan(e.yaw_deg, &[-2.0, -1.0, 0.0, 1.0, 2.0])
+        }
+        // Unreliable feet that still point backwards add the half-turn fan:
+        // a customer with the back to the booth's front is fitted facing
+        // the way they stand when the energy says so.
+        Some(e) if wrap_deg(e.yaw_deg - front).abs() > 90.0 => {
+            let mut trials = fan(front, &[-2.0, -1.0, 0.0, 1.0, 2.0]);
+            trials.extend(fan(front + 180.0, &[-1.0, 0.0, 1.0]));
+            trials
+        }
+        Some(_) => fan(front, &[-2.0, -1.0, 0.0, 1.0, 2.0]),
+        None => fallback.iter().map(|f| f + front).collect(),
+    }
+}
+
+/// `deg` wrapped into (−180°, 180°].
+pub fn wrap_deg(deg: f64) -> f64 {
+    let w = deg.rem_euclid(360.0);
+    if w > 180.0 { w - 360.0 } else { w }
+}
+
+/// Feet that say which way the customer faces.
+fn reliable(feet: Option<&FeetEvidence>) -> bool {
+    feet.is_some_and(|f| f.disagreement_deg <= FEET_UNRELIABLE_DEG)
+}
+
+/// What the retry rule looks at of the fits so far.
+struct Tried<'a> {
+    /// The first fit's facing trials `(degrees, score)`.
+    scores: &'a [(f64, f64)],
+    /// The first fit's feet evidence.
+    feet: Option<&'a FeetEvidence>,
+    /// Each fit's start facing and whether it passed every check.
+    fits: Vec<(f64, bool)>,
+}
+
+/// The next start, or `None` (module docs).
+fn next_start(t: &Tried<'_>, checks: &CheckOptions) -> Option<(f64, AttemptCause)> {
+    let &(first, _) = t.fits.first()?;
+    let apart = |f: f64, deg: f64| t.fits.iter().all(|&(g, _)| wrap_deg(f - g).abs() >= deg);
+    let mut by_score = t.scores.to_vec();
+    by_score.sort_by(|a, b| a.1.total_cmp(&b.1));
+    if !t.fits.iter().any(|&(_, passed)| passed) {
+        return by_score
+            .iter()
+            .map(|&(f, _)| f)
+            .chain(std::iter::once(first + 180.0))
+            .find(|&f| apart(f, RETRY_APART_DEG))
+            .map(|f| (f, AttemptCause::FailedCheck));
+    }
+    if t.fits.len() > 1 || reliable(t.feet) {
+        return None;
+    }
+    let kept = t
+        .scores
+        .iter()
+        .find(|(f, _)| *f == first)
+        .map(|(_, s)| *s)?;
+    by_score
+        .iter()
+        .find(|&&(f, s)| apart(f, 90.0) && s <= (1.0 + checks.rival_margin) * kept)
+        .map(|&(f, _)| (f, AttemptCause::RivalFacing))
+}
+
+/// Runs the retries after `first` (module docs); `run(facing)` fits from
+/// one start facing.
+pub(super) fn with_retries(
+    first: FitResult,
+    options: &FitOptions,
+    run: impl Fn(f64) -> Result<FitResult, FitError>,
+) -> Result<FitResult, FitError> {
+    let mut causes = vec![AttemptCause::First];
+    let mut tried = vec![first];
+    while tried.len() <= options.checks.retries {
+        let state = Tried {
+            scores: &tried[0].facing_scores,
+            feet: tried[0].facing_evidence.as_ref(),
+            fits: tried
+                .iter()
+                .map(|t| (t.facing_deg, t.checks.passed))
+                .collect(),
+        };
+        let Some((facing, cause)) = next_start(&state, &options.checks) else {
+            break;
+        };
+        tried.push(run(facing)?);
+        causes.push(cause);
+    }
+    let pick = |pass_only: bool| {
+        tried
+            .iter()
+            .enumerate()
+            .filter(|(_, t)| !pass_only || t.checks.passed)
+            .min_by(|a, b| fit_score(a.1).total_cmp(&fit_score(b.1)))
+            .map(|(i, _)| i)
+    };
+    let (kept, passed) = match pick(true) {
+        Some(i) => (i, true),
+        None => (pick(false).unwrap_or(0), false),
+    };
+    let attempts: Vec<Attempt> = tried
+        .iter()
+        .zip(&causes)
+        .enumerate()
+        .map(|(i, (t, &cause))| Attempt {
+            facing_deg: t.facing_deg,
+            cause,
+            score: fit_score(t),
+            failed: t.checks.failed_ids(),
+            kept: i == kept,
+            time_ms: t.total_ms,
+        })
+        .collect();
+    let total_ms: f64 = attempts.iter().map(|a| a.time_ms).sum();
+    let (facing_scores, facing_evidence) =
+        (tried[0].facing_scores.clone(), tried[0].facing_evidence);
+    let mut fit = tried.swap_remove(kept);
+    fit.facing_scores = facing_scores;
+    fit.facing_evidence = facing_evidence;
+    fit.attempts = attempts;
+    fit.total_ms = total_ms;
+    if passed {
+        Ok(fit)
+    } else {
+        Err(FitError::Rejected {
+            reason: fit.checks.failures(),
+            attempts: fit.attempts.len(),
+            best: Box::new(fit),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn retries_start_from_the_next_distinct_facing_and_rivals_only_without_feet() {
+        let o = CheckOptions::default();
+        let scores = [
+            (0.0, 0.0020),
+            (90.0, 0.0022),
+            (180.0, 0.0021),
+            (270.0, 0.0030),
+        ];
+        let at = |fits: Vec<(f64, bool)>, feet: Option<&FeetEvidence>| {
+            next_start(
+                &Tried {
+                    scores: &scores,
+                    feet,
+                    fits,
+                },
+                &o,
+            )
+        };
+        // The first fit (0°) failed: the next best trial far from it.
+        assert_eq!(
+            at(vec![(0.0, false)], None),
+            Some((180.0, AttemptCause::FailedCheck))
+        );
+        assert_eq!(
+            at(vec![(0.0, false), (180.0, false)], None),
+            Some((90.0, AttemptCause::FailedCheck))
+        );
+        // Trials fanned around one facing: the half turn.
+        let fan = [(-25.0, 0.002), (0.0, 0.001), (25.0, 0.002)];
+        let t = Tried {
+            scores: &fan,
+            feet: None,
+            fits: vec![(0.0, false)],
+        };
+        assert_eq!(next_start(&t, &o), Some((180.0, AttemptCause::FailedCheck)));
+        // Passed without feet: the 180° trial scored within 10 % of 0°, a rival.
+        assert_eq!(
+            at(vec![(0.0, true)], None),
+            Some((180.0, AttemptCause::RivalFacing))
+        );
+        // With reliable feet, or once the rival ran, nothing more.
+        let feet = FeetEvidence {
+            yaw_deg: 3.0,
+            disagreement_deg: 20.0,
+            offset_m: 0.1,
+            points: 300,
+        };
+        assert_eq!(at(vec![(0.0, true)], Some(&feet)), None);
+        assert_eq!(at(vec![(0.0, true), (180.0, false)], None), None);
+        // A clear winner has no rival.
+        let clear = [(0.0, 0.0020), (180.0, 0.0030)];
+        let t = Tried {
+            scores: &clear,
+            feet: None,
+            fits: vec![(0.0, true)],
+        };
+        assert_eq!(next_start(&t, &o), None);
+    }
+
+    #[test]
+    fn facing_trials_follow_reliable_feet_and_the_front_otherwise() {
+        let feet = |yaw_deg: f64, disagreement_deg: f64| FeetEvidence {
+            yaw_deg,
+            disagreement_deg,
+            offset_m: 0.1,
+            points: 300,
+        };
+        let fallback = [0.0, 90.0, 180.0, 270.0];
+        assert_eq!(
+            facing_trials(Some(&feet(170.0, 10.0)), 25.0, &fallback, 0.0),
+            [145.0, 170.0, 195.0]
+        );
+        assert_eq!(
+            facing_trials(Some(&feet(170.0, 50.0)), 25.0, &fallback, 0.0),
+            [120.0, 145.0, 170.0, 195.0, 220.0]
+        );
+        // Feet 160° apart: no evidence of the exact facing, the fan is
+        // around the booth's front, and their sum pointing backwards adds
+        // the half turn.
+        assert_eq!(
+            facing_trials(Some(&feet(170.0, 160.0)), 25.0, &fallback, 0.0),
+            [-50.0, -25.0, 0.0, 25.0, 50.0, 155.0, 180.0, 205.0]
+        );
+        assert_eq!(
+            facing_trials(Some(&feet(-80.0, 160.0)), 25.0, &fallback, 0.0),
+            [-50.0, -25.0, 0.0, 25.0, 50.0]
+        );
+        assert_eq!(wrap_deg(270.0), -90.0);
+        assert_eq!(wrap_deg(-190.0), 170.0);
+        assert_eq!(facing_trials(None, 25.0, &fallback, 0.0), fallback);
+        // A booth whose front is +X (90°): the fan and the fallback turn
+        // with it; feet pointing −X (−90°) are the customer's back to it.
+        assert_eq!(
+            facing_trials(Some(&feet(100.0, 160.0)), 25.0, &fallback, 90.0),
+            [40.0, 65.0, 90.0, 115.0, 140.0]
+        );
+        assert_eq!(
+            facing_trials(Some(&feet(-90.0, 160.0)), 25.0, &fallback, 90.0),
+            [40.0, 65.0, 90.0, 115.0, 140.0, 245.0, 270.0, 295.0]
+        );
+        assert_eq!(
+            facing_trials(None, 25.0, &fallback, 90.0),
+            [90.0, 180.0, 270.0, 360.0]
+        );
+    }
+}
