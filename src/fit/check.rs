@@ -6,7 +6,7 @@
 //! | `residuals` | scan → model mean, inlier fraction | mean > [`FitOptions::plausible_mean`] or inliers < [`FitOptions::plausible_inliers`] |
 //! | `stature` | `top(fit) − top(scan)` | the fit's top lies more than [`CheckOptions::short_m`] below the scan's or more than [`CheckOptions::tall_m`] above it |
 //! | `floor` | lowest vertex of the fit − floor | more than [`CheckOptions::floor_m`] above or below the floor |
-//! | `facing` | the fitted hips' facing against the feet's | apart by more than [`CheckOptions::facing_deg`] (reliable feet only) |
+//! | `facing` | the fitted hips' facing against the feet's | apart by more than [`CheckOptions::facing_deg`] (only with feet that agree within [`FEET_AGREEMENT_DEG`]) |
 //! | `left_right` | each hand's and foot's offset along the hips' left axis | a left hand or foot right of its partner by more than [`CheckOptions::swap_m`] |
 //! | `limbs_on_scan` | per limb segment (upper arm, forearm, thigh, shin), the median distance of its skin to the scan | above [`CheckOptions::limb_m`] plus the whole body's median distance to the scan (the sensor's noise: a limb inside the trunk or in the air) |
 //!
@@ -26,7 +26,7 @@
 
 use super::FitModel;
 use super::evidence::FeetEvidence;
-use super::schedule::{FEET_UNRELIABLE_DEG, FitOptions, wrap_deg};
+use super::schedule::{FEET_AGREEMENT_DEG, FitOptions, wrap_deg};
 use super::stats::ResidualStats;
 use crate::geom::KdTree;
 use glam::{DVec3, Vec3};
@@ -67,6 +67,10 @@ pub struct CheckOptions {
     /// whose score is within this fraction of the kept one's is fitted too,
     /// and the better fit that passes is kept.
     pub rival_margin: f64,
+    /// A first fit holding less than this share of the scan within the
+    /// inlier distance has its half turn fitted too (its facing is in
+    /// doubt).
+    pub rival_inliers: f64,
 }
 
 impl Default for CheckOptions {
@@ -82,6 +86,7 @@ impl Default for CheckOptions {
             limb_m: 0.03,
             retries: 2,
             rival_margin: 0.10,
+            rival_inliers: 0.7,
         }
     }
 }
@@ -416,7 +421,7 @@ pub fn self_check(input: &CheckInput<'_>, fit: &FitOptions) -> FitChecks {
         .map(|l| l.cross(DVec3::Y).z.signum());
     let yaw = sign.and_then(|s| hips_yaw(input.labels, input.posed, s));
     checks.push(match (input.feet, yaw) {
-        (Some(f), Some(yaw)) if f.disagreement_deg <= FEET_UNRELIABLE_DEG => {
+        (Some(f), Some(yaw)) if f.disagreement_deg <= FEET_AGREEMENT_DEG => {
             let d = wrap_deg(yaw - f.yaw_deg).abs();
             check(
                 "facing",
@@ -434,7 +439,7 @@ pub fn self_check(input: &CheckInput<'_>, fit: &FitOptions) -> FitChecks {
         _ => not_checked(
             "facing",
             "deg",
-            "the scan's feet give no reliable facing (too few points, or they point apart)",
+            "the scan's feet give no firm facing (too few points, or more than 35° apart)",
         ),
     });
     checks.push(left_right(input, o));

@@ -8,11 +8,17 @@
 //! - when no fit so far passes every check, the next start is the
 //!   best-scored facing trial at least [`RETRY_APART_DEG`] from every facing
 //!   fitted so far, else the first fit's half turn;
-//! - when the first fit passes but the scan's feet give no reliable facing
-//!   (none, or pointing more than [`FEET_UNRELIABLE_DEG`] apart) and a trial
-//!   at least 90° from the kept one scored within
-//!   [`CheckOptions::rival_margin`] of it (a back and a front the trials
-//!   could not tell apart), that rival is fitted too.
+//! - when the first fit passes but the facing is in doubt, a rival facing is
+//!   fitted too: with no reliable feet (none, or pointing more than
+//!   [`FEET_UNRELIABLE_DEG`] apart), the best trial at least 90° from the
+//!   kept one that scored within [`CheckOptions::rival_margin`] of it (a
+//!   back and a front the trials could not tell apart); and with feet that
+//!   only roughly agree (more than [`FEET_AGREEMENT_DEG`] apart), or a fit
+//!   holding less than [`CheckOptions::rival_inliers`] of the scan within
+//!   the inlier distance, else the kept facing's half turn (a foot of a few
+//!   dozen noisy points can point backwards: at 160×120 with a camera
+//!   capped, feet 46° apart pointed 139° from the truth and the fit from
+//!   them passed every check back to front, 541 mm per vertex).
 //!
 //! Of the fits that pass every check the one with the lowest
 //! [`fit_score`] is kept; when none passes, the fit is refused
@@ -116,6 +122,8 @@ struct Tried<'a> {
     feet: Option<&'a FeetEvidence>,
     /// Each fit's start facing and whether it passed every check.
     fits: Vec<(f64, bool)>,
+    /// The first fit's inlier fraction.
+    inliers: f64,
 }
 
 /// The next start, or `None` (module docs).
@@ -132,18 +140,27 @@ fn next_start(t: &Tried<'_>, checks: &CheckOptions) -> Option<(f64, AttemptCause
             .find(|&f| apart(f, RETRY_APART_DEG))
             .map(|f| (f, AttemptCause::FailedCheck));
     }
-    if t.fits.len() > 1 || reliable(t.feet) {
+    if t.fits.len() > 1 {
+        return None;
+    }
+    let rough = t
+        .feet
+        .is_some_and(|f| f.disagreement_deg > FEET_AGREEMENT_DEG);
+    let poor = t.inliers < checks.rival_inliers;
+    if reliable(t.feet) && !rough && !poor {
         return None;
     }
     let kept = t
         .scores
         .iter()
         .find(|(f, _)| *f == first)
-        .map(|(_, s)| *s)?;
-    by_score
+        .map_or(f64::INFINITY, |(_, s)| *s);
+    let close = by_score
         .iter()
         .find(|&&(f, s)| apart(f, 90.0) && s <= (1.0 + checks.rival_margin) * kept)
-        .map(|&(f, _)| (f, AttemptCause::RivalFacing))
+        .map(|&(f, _)| f);
+    let half_turn = (rough || poor).then_some(first + 180.0);
+    close.or(half_turn).map(|f| (f, AttemptCause::RivalFacing))
 }
 
 /// Runs the retries after `first` (module docs); `run(facing)` fits from
@@ -163,6 +180,7 @@ pub(super) fn with_retries(
                 .iter()
                 .map(|t| (t.facing_deg, t.checks.passed))
                 .collect(),
+            inliers: tried[0].residuals.inlier_fraction,
         };
         let Some((facing, cause)) = next_start(&state, &options.checks) else {
             break;
@@ -233,6 +251,7 @@ mod tests {
                     scores: &scores,
                     feet,
                     fits,
+                    inliers: 0.95,
                 },
                 &o,
             )
@@ -252,6 +271,7 @@ mod tests {
             scores: &fan,
             feet: None,
             fits: vec![(0.0, false)],
+            inliers: 0.95,
         };
         assert_eq!(next_start(&t, &o), Some((180.0, AttemptCause::FailedCheck)));
         // Passed without feet: the 180° trial scored within 10 % of 0°, a rival.
@@ -270,12 +290,32 @@ mod tests {
         assert_eq!(at(vec![(0.0, true), (180.0, false)], None), None);
         // A clear winner has no rival.
         let clear = [(0.0, 0.0020), (180.0, 0.0030)];
-        let t = Tried {
+        let mut t = Tried {
             scores: &clear,
             feet: None,
             fits: vec![(0.0, true)],
+            inliers: 0.95,
         };
         assert_eq!(next_start(&t, &o), None);
+        // ... unless the fit holds little of the scan: its half turn.
+        t.inliers = 0.5;
+        assert_eq!(next_start(&t, &o), Some((180.0, AttemptCause::RivalFacing)));
+        // Feet that only roughly agree (46° apart) point the trials one way;
+        // the half turn is fitted too.
+        let rough = FeetEvidence {
+            yaw_deg: -131.0,
+            disagreement_deg: 46.0,
+            offset_m: 0.2,
+            points: 219,
+        };
+        let fan = [(-156.0, 0.00210), (-131.0, 0.00203), (-106.0, 0.00202)];
+        let t = Tried {
+            scores: &fan,
+            feet: Some(&rough),
+            fits: vec![(-106.0, true)],
+            inliers: 0.9,
+        };
+        assert_eq!(next_start(&t, &o), Some((74.0, AttemptCause::RivalFacing)));
     }
 
     #[test]

@@ -378,6 +378,13 @@ pub(super) fn check_options(o: &FitOptions) -> Result<(), FitError> {
             return bad(name.into(), "a positive finite number", v.to_string());
         }
     }
+    if !(o.checks.rival_inliers.is_finite() && (0.0..=1.0).contains(&o.checks.rival_inliers)) {
+        return bad(
+            "checks.rival_inliers".into(),
+            "a share in [0, 1]",
+            o.checks.rival_inliers.to_string(),
+        );
+    }
     if !(o.checks.rival_margin.is_finite() && o.checks.rival_margin >= 0.0) {
         return bad(
             "checks.rival_margin".into(),
