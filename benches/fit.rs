@@ -29,7 +29,7 @@ use scanbooth::body::pose::Poser;
 use scanbooth::body::regressor::{FitOptions as RegressorOptions, JointRegressor};
 use scanbooth::body::skeleton::Skeleton;
 use scanbooth::depth::ProcessOptions;
-use scanbooth::fit::check::{CheckInput, PartLabels, self_check};
+use scanbooth::fit::check::{CheckInput, PartLabels, ResidualBound, self_check};
 use scanbooth::fit::detail::{DetailOptions, detail};
 use scanbooth::fit::{FitModel, FitOptions, fit_body};
 use scanbooth::model::Model;
@@ -175,7 +175,11 @@ fn bench_fit(c: &mut Criterion) {
                     feet: feet.as_ref(),
                     labels: &labels,
                 },
-                &default_options,
+                ResidualBound {
+                    mean: default_options.plausible_mean,
+                    inliers: default_options.plausible_inliers,
+                },
+                &default_options.checks,
             )
         })
     });

@@ -633,26 +633,22 @@ fn bad_input_errors_name_the_problem() {
             )
         })
         .collect();
-    let e = fit_body(
-        &model,
-        &PointCloud {
-            normals: Some(vec![Vec3::Y; sheet.len()]),
-            positions: sheet,
-            ..Default::default()
-        },
-        &o,
-    )
-    .unwrap_err();
-    // Every try fails its residual check; the refusal carries the best fit.
+    let sheet_cloud = PointCloud {
+        normals: Some(vec![Vec3::Y; sheet.len()]),
+        positions: sheet,
+        ..Default::default()
+    };
+    let e = fit_body(&model, &sheet_cloud, &o).unwrap_err();
+    // Every try fails its residual check: refused, naming the check; the
+    // best try is what `fit_body_inspect` returns.
     match &e {
-        FitError::Rejected { best, attempts, .. } => {
-            assert!(!best.checks.passed);
-            assert!(best.checks.failed_ids().contains(&"residuals"), "{e}");
-            assert_eq!(*attempts, best.attempts.len());
-            assert!(*attempts >= 2, "{attempts} tries");
-        }
+        FitError::Rejected { attempts, .. } => assert!(*attempts >= 2, "{attempts} tries"),
         other => panic!("expected a refusal, got {other}"),
     }
+    let best = scanbooth::fit::fit_body_inspect(&model, &sheet_cloud, &o).unwrap();
+    assert!(!best.checks.passed);
+    assert!(best.checks.failed_ids().contains(&"residuals"));
+    assert_eq!(best.attempts.iter().filter(|a| a.kept).count(), 1);
     assert!(e.to_string().contains("scan → model mean"), "{e}");
 }
 

@@ -3,7 +3,7 @@
 //!
 //! | check | measured | fails when |
 //! |---|---|---|
-//! | `residuals` | scan → model mean, inlier fraction | mean > [`FitOptions::plausible_mean`] or inliers < [`FitOptions::plausible_inliers`] |
+//! | `residuals` | scan → model mean, inlier fraction | mean > [`ResidualBound::mean`] or inliers < [`ResidualBound::inliers`] (the fit's `plausible_mean`, `plausible_inliers`) |
 //! | `stature` | `top(fit) − top(scan)` | the fit's top lies more than [`CheckOptions::short_m`] below the scan's or more than [`CheckOptions::tall_m`] above it |
 //! | `floor` | lowest vertex of the fit − floor | more than [`CheckOptions::floor_m`] above or below the floor |
 //! | `facing` | the fitted hips' facing against the feet's | apart by more than [`CheckOptions::facing_deg`] (only with feet that agree within [`FEET_AGREEMENT_DEG`]) |
@@ -26,7 +26,7 @@
 
 use super::FitModel;
 use super::evidence::FeetEvidence;
-use super::schedule::{FEET_AGREEMENT_DEG, FitOptions, wrap_deg};
+use super::evidence::{FEET_AGREEMENT_DEG, wrap_deg};
 use super::stats::ResidualStats;
 use crate::geom::KdTree;
 use glam::{DVec3, Vec3};
@@ -345,26 +345,34 @@ fn not_checked(id: &'static str, unit: &'static str, why: &str) -> FitCheck {
     }
 }
 
+/// The residual bound of the `residuals` check: the fit's
+/// `plausible_mean` (m) and `plausible_inliers` (share).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ResidualBound {
+    /// Largest scan → model mean (m).
+    pub mean: f64,
+    /// Smallest inlier fraction.
+    pub inliers: f64,
+}
+
 /// Runs every check of the module table on one fit.
-pub fn self_check(input: &CheckInput<'_>, fit: &FitOptions) -> FitChecks {
-    let o = &fit.checks;
+pub fn self_check(input: &CheckInput<'_>, bound: ResidualBound, o: &CheckOptions) -> FitChecks {
     let mut checks = Vec::with_capacity(6);
     let r = input.residuals;
-    let residual_ok =
-        r.scan_to_model_mean <= fit.plausible_mean && r.inlier_fraction >= fit.plausible_inliers;
+    let residual_ok = r.scan_to_model_mean <= bound.mean && r.inlier_fraction >= bound.inliers;
     checks.push(check(
         "residuals",
         !residual_ok,
         r.scan_to_model_mean * 1e3,
-        fit.plausible_mean * 1e3,
+        bound.mean * 1e3,
         "mm",
         format!(
             "scan → model mean {:.1} mm (bound {:.1} mm), inlier fraction {:.2} within {:.0} mm (bound {:.2})",
             r.scan_to_model_mean * 1e3,
-            fit.plausible_mean * 1e3,
+            bound.mean * 1e3,
             r.inlier_fraction,
             r.inlier_threshold * 1e3,
-            fit.plausible_inliers
+            bound.inliers
         ),
     ));
     let fit_top = input.posed.iter().map(|p| p.y).fold(f64::NAN, f64::max);

@@ -63,7 +63,8 @@ pub enum FitError {
         /// What was measured against which bound.
         reason: String,
     },
-    /// Every fit tried failed a plausibility check ([`crate::fit::check`]).
+    /// Every fit tried failed a plausibility check ([`crate::fit::check`]);
+    /// [`crate::fit::fit_body_inspect`] returns the best of them.
     #[error(
         "the fit was refused after {attempts} tries: {reason} (check that the cloud is one person standing in the booth, world frame, +Y up, floor at y = 0, and that every camera saw them)"
     )]
@@ -72,13 +73,8 @@ pub enum FitError {
         reason: String,
         /// Fits tried.
         attempts: usize,
-        /// The best fit found (lowest score), to show what went wrong.
-        best: RejectedFit,
     },
 }
-
-/// The best fit a refused fit found, for its diagnostic outputs.
-pub type RejectedFit = Box<crate::fit::FitResult>;
 
 impl From<EncodingError> for FitError {
     fn from(e: EncodingError) -> Self {

@@ -37,6 +37,21 @@ pub const MIN_POINTS: usize = 20;
 /// Shortest horizontal offset of a usable foot (m).
 pub const MIN_OFFSET_M: f64 = 0.02;
 
+/// Feet whose directions differ by more than this (degrees) widen the facing
+/// trials to ± twice [`crate::fit::FitOptions::facing_spread_deg`].
+pub const FEET_AGREEMENT_DEG: f64 = 35.0;
+
+/// Feet whose directions differ by more than this (degrees) are no evidence
+/// of the facing: the trials fan out to ± twice
+/// [`crate::fit::FitOptions::facing_spread_deg`] around the booth's front (0°) instead.
+pub const FEET_UNRELIABLE_DEG: f64 = 70.0;
+
+/// `deg` wrapped into (−180°, 180°].
+pub fn wrap_deg(deg: f64) -> f64 {
+    let w = deg.rem_euclid(360.0);
+    if w > 180.0 { w - 360.0 } else { w }
+}
+
 /// Which way the feet point.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct FeetEvidence {

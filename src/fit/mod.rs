@@ -34,7 +34,7 @@ pub use error::FitError;
 pub use prior::{JointLimits, PriorWeights};
 pub use schedule::{
     Attempt, AttemptCause, FitOptions, FitResult, LimbChoice, StageKind, StageOptions, StageReport,
-    Termination, fit_body, fit_body_from, fit_score, wrap_deg,
+    Termination, fit_body, fit_body_from, fit_body_inspect, fit_score, wrap_deg,
 };
 pub use stats::ResidualStats;
 

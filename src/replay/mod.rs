@@ -38,7 +38,7 @@ use serde_json::{Value, json};
 use crate::depth::ProcessOptions;
 use crate::fit::detail::{Detail, DetailOptions, detail};
 use crate::fit::refine::{RefineOptions, Refined, refine};
-use crate::fit::{AttemptCause, FitError, FitModel, FitOptions, FitResult, fit_body};
+use crate::fit::{AttemptCause, FitModel, FitOptions, FitResult, fit_body_inspect};
 use crate::geom::PointCloud;
 use crate::io::obj::encode_obj;
 use crate::io::ply::{PlyEncoding, encode_cloud_ply, encode_mesh_ply};
@@ -381,22 +381,19 @@ fn run(
         }),
         _ => Cow::Borrowed(&options.fit),
     };
-    let fit = match fit_body(&fm, cloud, &fit_options) {
-        Ok(fit) => fit,
+    let fit = fit_body_inspect(&fm, cloud, &fit_options)?;
+    if !fit.checks.passed {
         // A refused fit still shows what it found (rejected.rs).
-        Err(e @ FitError::Rejected { .. }) => {
-            return Err(rejected::write_rejected(
-                model,
-                cloud,
-                out,
-                options,
-                &source,
-                &notes.warnings,
-                e,
-            ));
-        }
-        Err(e) => return Err(e.into()),
-    };
+        return Err(rejected::write_rejected(
+            model,
+            &fit,
+            cloud,
+            out,
+            options,
+            &source,
+            &notes.warnings,
+        ));
+    }
     let fit_ms = ms(t);
     let t = Instant::now();
     let refined = match &options.refine {

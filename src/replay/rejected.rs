@@ -21,23 +21,22 @@ use crate::geom::PointCloud;
 use crate::model::Model;
 use crate::render::preview::{render_preview, write_preview_png};
 
-/// Writes the diagnostic folder of a refused fit (`error`, a
-/// [`FitError::Rejected`] carrying the best fit; module docs) and returns the
-/// error to report, which names the folder. Any other error is returned as
-/// it is.
+/// Writes the diagnostic folder of `best`, a fit that failed its
+/// self-check (module docs), and returns the error to report: the refusal,
+/// naming the folder.
 pub(super) fn write_rejected(
     model: &Model,
+    best: &FitResult,
     cloud: &PointCloud,
     out: &Path,
     options: &ReplayOptions,
     source: &Value,
     warnings: &[String],
-    error: FitError,
 ) -> ReplayError {
-    let FitError::Rejected { best, .. } = &error else {
-        return ReplayError::Fit(error);
+    let error = FitError::Rejected {
+        reason: best.checks.failures(),
+        attempts: best.attempts.len().max(1),
     };
-    let best: &FitResult = best;
     let written = (|| -> Result<(), ReplayError> {
         ensure_out(out)?;
         let image = render_preview(&best.scan_mesh, Some(cloud), &options.preview)?;

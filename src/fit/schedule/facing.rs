@@ -21,53 +21,21 @@
 //!   them passed every check back to front, 541 mm per vertex).
 //!
 //! Of the fits that pass every check the one with the lowest
-//! [`fit_score`] is kept; when none passes, the fit is refused
-//! ([`FitError::Rejected`]) carrying the lowest-scoring one, so the caller
-//! can show the operator what was found.
+//! [`fit_score`] is kept; when none passes, the lowest-scoring one is
+//! returned failed ([`crate::fit::fit_body_inspect`], so the caller can show
+//! the operator what was found) and [`crate::fit::fit_body`] refuses it
+//! ([`FitError::Rejected`]).
 
-use super::{FEET_AGREEMENT_DEG, FEET_UNRELIABLE_DEG, FitOptions, FitResult};
+use super::options::FitOptions;
+use super::result::{Attempt, AttemptCause, FitResult, fit_score};
 use crate::fit::check::CheckOptions;
 use crate::fit::error::FitError;
 use crate::fit::evidence::FeetEvidence;
-use serde::Serialize;
+pub use crate::fit::evidence::wrap_deg;
+use crate::fit::evidence::{FEET_AGREEMENT_DEG, FEET_UNRELIABLE_DEG};
 
 /// A retry starts at least this far (degrees) from every facing fitted.
 pub const RETRY_APART_DEG: f64 = 60.0;
-
-/// Why a fit was run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum AttemptCause {
-    /// The first fit, from the facing trials.
-    First,
-    /// Every fit before it failed a check.
-    FailedCheck,
-    /// The feet gave no facing and this start scored as well as the kept.
-    RivalFacing,
-}
-
-/// One fit [`crate::fit::fit_body`] ran.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Attempt {
-    /// Where it started (degrees about +Y from the booth's front).
-    pub facing_deg: f64,
-    /// Why it ran.
-    pub cause: AttemptCause,
-    /// Its [`fit_score`] (m).
-    pub score: f64,
-    /// The checks it failed (ids).
-    pub failed: Vec<&'static str>,
-    /// Whether it is the fit returned.
-    pub kept: bool,
-    /// Its wall time (ms).
-    pub time_ms: f64,
-}
-
-/// How well a fit matches its scan, both ways: scan → model mean plus
-/// model → scan mean (m). Compares fits of one scan from different starts.
-pub fn fit_score(fit: &FitResult) -> f64 {
-    fit.residuals.scan_to_model_mean + fit.residuals.model_to_scan_mean
-}
 
 /// The facing trials' starts (degrees about +Y): around the feet's
 /// evidence ± `spread`, ± 2 × `spread` when the feet disagree by more than
@@ -101,12 +69,6 @@ pub(super) fn facing_trials(
         Some(_) => fan(front, &[-2.0, -1.0, 0.0, 1.0, 2.0]),
         None => fallback.iter().map(|f| f + front).collect(),
     }
-}
-
-/// `deg` wrapped into (−180°, 180°].
-pub fn wrap_deg(deg: f64) -> f64 {
-    let w = deg.rem_euclid(360.0);
-    if w > 180.0 { w - 360.0 } else { w }
 }
 
 /// Feet that say which way the customer faces.
@@ -221,13 +183,19 @@ pub(super) fn with_retries(
     fit.facing_evidence = facing_evidence;
     fit.attempts = attempts;
     fit.total_ms = total_ms;
-    if passed {
+    debug_assert_eq!(passed, fit.checks.passed);
+    Ok(fit)
+}
+
+/// `fit` when it passed every check, else [`FitError::Rejected`] naming the
+/// failed checks.
+pub(super) fn accept(fit: FitResult) -> Result<FitResult, FitError> {
+    if fit.checks.passed {
         Ok(fit)
     } else {
         Err(FitError::Rejected {
             reason: fit.checks.failures(),
-            attempts: fit.attempts.len(),
-            best: Box::new(fit),
+            attempts: fit.attempts.len().max(1),
         })
     }
 }

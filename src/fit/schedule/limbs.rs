@@ -39,12 +39,12 @@
 //! part's score worse. Units: degrees in the grids, metres elsewhere.
 
 use super::Problem;
+use super::result::LimbChoice;
 use crate::fit::error::FitError;
 use crate::fit::jacobian::FitState;
 use crate::fit::stats::vertex_normals;
 use crate::geom::KdTree;
 use glam::{DQuat, DVec3, Vec3};
-use serde::Serialize;
 
 /// One limb of the search.
 struct Limb {
@@ -118,25 +118,6 @@ pub const FINE_STEP_DEG: f64 = 6.0;
 pub const INSIDE_TOLERANCE_M: f64 = 0.015;
 /// Skin samples per scored part.
 pub const LIMB_SAMPLES: usize = 250;
-
-/// What the search chose for one limb.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct LimbChoice {
-    /// `left arm`, `right arm`, `left leg`, `right leg`.
-    pub limb: &'static str,
-    /// Abduction added at the root bone (degrees).
-    pub abduction_deg: f64,
-    /// Flexion added at the root bone (degrees).
-    pub flexion_deg: f64,
-    /// Hinge bend added at the middle bone (degrees).
-    pub bend_deg: f64,
-    /// The whole limb's restricted score before the search (m²).
-    pub score_before: f64,
-    /// After.
-    pub score_after: f64,
-    /// Candidates scored.
-    pub candidates: usize,
-}
 
 /// Which part of a limb a score looks at.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -31,133 +31,36 @@ mod facing;
 mod floor;
 mod limbs;
 mod options;
+mod result;
 mod start;
 
-pub use facing::{Attempt, AttemptCause, RETRY_APART_DEG, fit_score, wrap_deg};
-use facing::{facing_trials, with_retries};
-pub use limbs::LimbChoice;
+pub use facing::{RETRY_APART_DEG, wrap_deg};
+use facing::{accept, facing_trials, with_retries};
 use options::check_options;
 pub use options::{
     DEFAULT_SHAPE_PRIOR_POINTS_REF, FEET_AGREEMENT_DEG, FEET_UNRELIABLE_DEG, FitOptions,
     LIMB_SECOND_LOOK_GAIN, RunScore, SECOND_LOOK_ITERATIONS, SHAPE_PRIOR_MIN_SCALE, StageKind,
     StageOptions,
 };
+pub use result::{
+    Attempt, AttemptCause, FitResult, LimbChoice, RunReport, StageReport, Termination, fit_score,
+};
 
 use super::FitModel;
-use super::check::{CheckInput, FitChecks, PartLabels, feet_shown, self_check};
+use super::check::{CheckInput, PartLabels, ResidualBound, feet_shown, self_check};
 use super::correspond::{PairOptions, Pairs, ScanData, make_pairs_with};
 use super::error::FitError;
-use super::evidence::{FEET_HIGH_M, FeetEvidence, feet_facing};
+use super::evidence::{FEET_HIGH_M, feet_facing};
 use super::jacobian::{Evaluator, FitState, ParamLayout};
 use super::lm::{add_priors, damped_step, data_normal_equations};
 use super::prior::{AxisRanges, PriorWeights, prior_energy, prior_residuals};
-use super::stats::{ResidualStats, model_to_scan_mean, one_rings, residual_stats, vertex_normals};
+use super::stats::{model_to_scan_mean, one_rings, residual_stats, vertex_normals};
 use crate::geom::{KdTree, PointCloud, TriMesh};
-use crate::model::instance::InstancePose;
 use crate::register::Kernel;
 use glam::{DQuat, DVec3, Vec3};
 use rayon::prelude::*;
-use serde::Serialize;
 use std::borrow::Cow;
 use std::time::Instant;
-
-/// One of the fit's concurrent runs after the first stage.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct RunReport {
-    /// The pose stage's Tukey scale.
-    pub kernel_scale: f64,
-    /// Whether it started from the limb search's result.
-    pub limb_searched: bool,
-    /// Its score ([`FitOptions::run_score`]).
-    pub score: f64,
-}
-
-/// Why a stage (or the fit) stopped.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Termination {
-    /// The step fell below the tolerance: the result is a local minimum.
-    Converged,
-    /// No damping reduced the energy with the current pairs: a local
-    /// minimum for them; the result is usable.
-    Stalled,
-    /// The iteration budget ran out; the result is the last accepted state
-    /// (usable, maybe not fully converged).
-    MaxIterations,
-    /// Too few pairs to continue (fewer than the unknowns); the state is the
-    /// last one with enough.
-    TooFewPairs,
-}
-
-/// What one stage did.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct StageReport {
-    /// What it freed.
-    pub kind: StageKind,
-    /// Outer iterations run.
-    pub iterations: usize,
-    /// Why it stopped.
-    pub termination: Termination,
-    /// Total energy after its last accepted step (data + priors).
-    pub energy: f64,
-    /// Pairs of its last iteration (model → scan, scan → model).
-    pub pairs: (usize, usize),
-    /// The factor its shape weights were multiplied by
-    /// ([`FitOptions::shape_prior_points_ref`]; 1 when not scaled).
-    pub shape_prior_scale: f64,
-    /// Wall time (ms).
-    pub time_ms: f64,
-}
-
-/// The fit's result.
-#[derive(Debug, Clone)]
-pub struct FitResult {
-    /// Shape coefficients (standard deviations), [`FitOptions::components`].
-    pub beta: Vec<f64>,
-    /// The pose (local rotations, root head world m).
-    pub pose: InstancePose,
-    /// The facing the start kept (degrees about +Y).
-    pub facing_deg: f64,
-    /// Facing scores tried `(degrees, score)`.
-    pub facing_scores: Vec<(f64, f64)>,
-    /// What the feet said about the facing (with [`FitOptions::facing_evidence`]).
-    pub facing_evidence: Option<FeetEvidence>,
-    /// The shape the fit started from (β, standard deviations).
-    pub start_beta: Vec<f64>,
-    /// What the limb search chose ([`FitOptions::limb_search`]).
-    pub limb_search: Vec<LimbChoice>,
-    /// What the second look chose, when it moved a limb and the last stage
-    /// ran again ([`FitOptions::limb_second_look`]); empty otherwise.
-    pub limb_second_look: Vec<LimbChoice>,
-    /// Fitted body in the scan pose (world m, model triangles).
-    pub scan_mesh: TriMesh,
-    /// Fitted body in the canonical pose (body positions, m).
-    pub canonical_mesh: TriMesh,
-    /// Residual statistics of the scan-pose mesh against the scan.
-    pub residuals: ResidualStats,
-    /// The plausibility self-check of this fit ([`crate::fit::check`]).
-    pub checks: FitChecks,
-    /// Every fit run for this result, the kept one marked (the first, and
-    /// the retries from other facings: [`facing`]); empty from
-    /// [`fit_body_from`].
-    pub attempts: Vec<Attempt>,
-    /// Per stage of the kept facing (and kept pose-stage kernel).
-    pub stages: Vec<StageReport>,
-    /// Pose-stage kernel scales tried `(scale, model → scan mean m)`, the
-    /// kept one lowest ([`FitOptions::pose_kernel_alternatives`]).
-    pub pose_kernel_scores: Vec<(f64, f64)>,
-    /// Every concurrent run, in the order tried: its kernel scale, its start
-    /// and its score ([`FitOptions::run_score`]); the kept one scores lowest.
-    pub runs: Vec<RunReport>,
-    /// Why the last stage stopped.
-    pub termination: Termination,
-    /// Initialisation and facing trials (ms).
-    pub init_ms: f64,
-    /// Residual statistics (ms).
-    pub stats_ms: f64,
-    /// Everything (ms).
-    pub total_ms: f64,
-}
 
 fn check_scan(scan: &PointCloud) -> Result<&[Vec3], FitError> {
     if scan.positions.is_empty() {
@@ -570,11 +473,23 @@ fn bounds(points: impl Iterator<Item = DVec3>) -> (DVec3, DVec3) {
 /// Fits `model` to `scan` (a merged booth cloud with normals, world m, +Y
 /// up, floor at y = 0) with `options` (module docs), self-checks the result
 /// ([`crate::fit::check`]) and fits again from other facings when a check
-/// fails or the facing is uncertain ([`facing`]). Errors: an empty cloud,
+/// fails or the facing is in doubt ([`facing`]). Errors: an empty cloud,
 /// missing or wrong-count normals, NaN/∞ values, model parts that
 /// disagree, bad options, and [`FitError::Rejected`] when no fit passes
-/// every check (it carries the best one found).
+/// every check ([`fit_body_inspect`] returns the best of them).
 pub fn fit_body(
+    model: &FitModel<'_>,
+    scan: &PointCloud,
+    options: &FitOptions,
+) -> Result<FitResult, FitError> {
+    accept(fit_body_inspect(model, scan, options)?)
+}
+
+/// [`fit_body`] without the refusal: when no fit passes every check, the
+/// best one (lowest [`fit_score`]) is returned with `checks.passed` false,
+/// for a caller that shows the operator what was found and then refuses it
+/// (the replay's diagnostic folder).
+pub fn fit_body_inspect(
     model: &FitModel<'_>,
     scan: &PointCloud,
     options: &FitOptions,
@@ -587,25 +502,17 @@ pub fn fit_body(
 
 /// Like [`fit_body`] but from a given start state (world m, β in standard
 /// deviations, the β count cut or padded to [`FitOptions::components`]):
-/// no facing trials, the whole schedule runs from `start` (`facing_deg` is
-/// reported as NaN, `facing_scores` empty). For diagnostics (does the fit
-/// leave a known-good state?) and for refitting a previous result.
+/// no facing trials and no retries, the whole schedule runs from `start`
+/// (`facing_deg` is reported as NaN, `facing_scores` empty). For diagnostics
+/// (does the fit leave a known-good state?) and for refitting a previous
+/// result.
 pub fn fit_body_from(
     model: &FitModel<'_>,
     scan: &PointCloud,
     options: &FitOptions,
     start: &FitState,
 ) -> Result<FitResult, FitError> {
-    let fit = fit_impl(model, scan, options, Some(start), None)?;
-    if fit.checks.passed {
-        Ok(fit)
-    } else {
-        Err(FitError::Rejected {
-            reason: fit.checks.failures(),
-            attempts: 1,
-            best: Box::new(fit),
-        })
-    }
+    accept(fit_impl(model, scan, options, Some(start), None)?)
 }
 
 /// The fit from the facing trials, from `start` (no trials), or from the one
@@ -924,7 +831,11 @@ fn fit_impl(
             feet: facing_evidence.as_ref(),
             labels: &labels,
         },
-        options,
+        ResidualBound {
+            mean: options.plausible_mean,
+            inliers: options.plausible_inliers,
+        },
+        &options.checks,
     );
     checks.time_ms = t_check.elapsed().as_secs_f64() * 1e3;
     let to_mesh = |p: &[DVec3]| {

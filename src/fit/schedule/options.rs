@@ -191,14 +191,7 @@ pub const LIMB_SECOND_LOOK_GAIN: f64 = 0.05;
 /// Iterations of the last stage's rerun after a second look moved a limb.
 pub const SECOND_LOOK_ITERATIONS: usize = 30;
 
-/// Feet whose directions differ by more than this (degrees) widen the facing
-/// trials to ± twice [`FitOptions::facing_spread_deg`].
-pub const FEET_AGREEMENT_DEG: f64 = 35.0;
-
-/// Feet whose directions differ by more than this (degrees) are no evidence
-/// of the facing: the trials fan out to ± twice
-/// [`FitOptions::facing_spread_deg`] around the booth's front (0°) instead.
-pub const FEET_UNRELIABLE_DEG: f64 = 70.0;
+pub use crate::fit::evidence::{FEET_AGREEMENT_DEG, FEET_UNRELIABLE_DEG};
 
 /// The smallest evidence-scaled shape-prior factor
 /// ([`FitOptions::shape_prior_points_ref`]).
