@@ -120,6 +120,23 @@ impl Classify for EvalError {
 }
 
 /// A bad-data error.
+/// The local encoding of `model`, which the fit needs; else an error naming
+/// the model's kind.
+pub(crate) fn local_encoding(
+    model: &crate::model::Model,
+) -> Result<&crate::model::local::LocalEncoding, EvalError> {
+    model.local().ok_or_else(|| {
+        bad(
+            "model",
+            "encoding",
+            format!(
+                "the fit needs a local-encoding model, this one is `{}`",
+                model.kind().name()
+            ),
+        )
+    })
+}
+
 pub(crate) fn bad(
     source_name: impl Into<String>,
     field: impl Into<String>,

@@ -78,6 +78,12 @@ impl Csv {
     }
 }
 
+/// Text for a CSV cell (the tables are not quoted: commas and line breaks
+/// become `;` and spaces).
+pub fn text(s: &str) -> String {
+    s.replace(',', ";").replace(['\n', '\r'], " ")
+}
+
 /// A number for a CSV cell (`{:.6}`; NaN or infinity → empty).
 pub fn cell(x: f64) -> String {
     if x.is_finite() {

@@ -183,16 +183,7 @@ pub fn run_accuracy(
     if let Some(truth) = &options.true_rig {
         check_same_cameras(truth, &options.rig)?;
     }
-    let encoding = model.local().ok_or_else(|| {
-        super::bad(
-            "model",
-            "encoding",
-            format!(
-                "the fit needs a local-encoding model, this one is `{}`",
-                model.kind().name()
-            ),
-        )
-    })?;
+    let encoding = super::local_encoding(model)?;
     let sessions = out.join("sessions");
     let replays = out.join("replays");
     for dir in [out, &sessions, &replays] {

@@ -5,17 +5,11 @@ use super::AccuracyRun;
 use super::score::FitScore;
 use super::summary::{OverPeople, Summary};
 use crate::eval::EvalError;
-use crate::eval::output::{Csv, cell, write_csv, write_json};
+use crate::eval::output::{Csv, cell, text, write_csv, write_json};
 use crate::eval::plot::{Chart, Mark, PlotOutcome, Series, save_png};
 use crate::io::atomic::write_atomic;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-
-/// Text for a CSV cell (the tables are not quoted: commas and line breaks
-/// become `;` and spaces).
-fn text(s: &str) -> String {
-    s.replace(',', ";").replace(['\n', '\r'], " ")
-}
 
 /// One row per person.
 pub fn people_csv(run: &AccuracyRun) -> Csv {

@@ -35,7 +35,7 @@ use super::EvalError;
 use crate::calib::builtin::BUILTIN_RIGS;
 use crate::error::{Classify, ErrorClass};
 use crate::eval::accuracy::score::{Truth, score_fit};
-use crate::eval::output::{Csv, cell, write_csv, write_json};
+use crate::eval::output::{Csv, cell, text, write_csv, write_json};
 use crate::io::atomic::write_atomic;
 use crate::model::Model;
 use crate::replay::{ReplayOptions, replay_session};
@@ -269,16 +269,7 @@ pub fn run_robustness(
     if options.count == 0 {
         return Err(super::bad("options", "count", "expected at least one case"));
     }
-    let encoding = model.local().ok_or_else(|| {
-        super::bad(
-            "model",
-            "encoding",
-            format!(
-                "the fit needs a local-encoding model, this one is `{}`",
-                model.kind().name()
-            ),
-        )
-    })?;
+    let encoding = super::local_encoding(model)?;
     let work = out.join("cases");
     for dir in [out, &work] {
         std::fs::create_dir_all(dir).map_err(|source| EvalError::Io {
@@ -410,10 +401,6 @@ pub fn run_robustness(
         per_fault,
         cases,
     })
-}
-
-fn text(s: &str) -> String {
-    s.replace(',', ";").replace(['\n', '\r'], " ")
 }
 
 /// One row per case.
