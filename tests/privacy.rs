@@ -13,10 +13,11 @@ fn root() -> PathBuf {
 }
 
 struct Observation {
-    /// Times the descriptor table was read while the child was alive.
+    /// Times the descriptor table was read while the child was alive and
+    /// held at least stdin, stdout and stderr. A child that is exiting has
+    /// already released its table and reads as empty: that read is not a
+    /// sample.
     samples: usize,
-    /// Descriptors seen in total over all samples (the child's own files).
-    descriptors: usize,
     /// Socket descriptors seen (must be none).
     sockets: Vec<String>,
     status: Option<i32>,
@@ -38,7 +39,6 @@ fn watch_command(mut cmd: Command, what: &str) -> Observation {
     let fd_dir = PathBuf::from(format!("/proc/{}/fd", child.id()));
     let mut obs = Observation {
         samples: 0,
-        descriptors: 0,
         sockets: Vec::new(),
         status: None,
     };
@@ -50,15 +50,18 @@ fn watch_command(mut cmd: Command, what: &str) -> Observation {
         }
         assert!(Instant::now() < deadline, "{what} did not end");
         if let Ok(entries) = std::fs::read_dir(&fd_dir) {
-            obs.samples += 1;
+            let mut seen = 0;
             for e in entries.flatten() {
                 if let Ok(target) = std::fs::read_link(e.path()) {
-                    obs.descriptors += 1;
+                    seen += 1;
                     let t = target.to_string_lossy().to_string();
                     if t.starts_with("socket:") {
                         obs.sockets.push(t);
                     }
                 }
+            }
+            if seen >= 3 {
+                obs.samples += 1;
             }
         }
         std::thread::sleep(Duration::from_millis(5));
@@ -69,10 +72,9 @@ fn watch_command(mut cmd: Command, what: &str) -> Observation {
 fn check(args: &[&str]) {
     let obs = watch(args);
     assert_eq!(obs.status, Some(0), "scanbooth {args:?} failed");
-    // Watched while it ran, not only after: several samples, each seeing at
-    // least stdin/stdout/stderr.
+    // Watched while it ran, not only after: several reads of a live
+    // descriptor table (stdin, stdout, stderr at least).
     assert!(obs.samples >= 5, "{args:?}: only {} samples", obs.samples);
-    assert!(obs.descriptors >= 3 * obs.samples, "{args:?}");
     assert!(obs.sockets.is_empty(), "{args:?} opened {:?}", obs.sockets);
 }
 
