@@ -627,7 +627,8 @@ fn a_refused_fit_writes_its_diagnostic_folder() {
             "floor",
             "facing",
             "left_right",
-            "limbs_on_scan"
+            "limbs_on_scan",
+            "scan_explained"
         ]
     );
     assert_eq!(checks[0]["verdict"], "fail");

@@ -369,8 +369,9 @@ fn chromium_shows_the_one_shot_stillness_as_not_checked() {
     );
     // The fit's self-check has its own section, each check in its state.
     let fit = section(&dom, "fit-checks");
-    assert_eq!(fit.matches("<tr class=\"check ").count(), 6, "{fit}");
+    assert_eq!(fit.matches("<tr class=\"check ").count(), 7, "{fit}");
     assert!(fit.contains("<td>limbs on scan</td>"), "{fit}");
+    assert!(fit.contains("<td>scan explained</td>"), "{fit}");
     assert_eq!(
         fit.matches("<tr class=\"check failed\">").count(),
         0,

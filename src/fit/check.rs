@@ -9,6 +9,7 @@
 //! | `facing` | the fitted hips' facing against the feet's | apart by more than [`CheckOptions::facing_deg`] (only with feet that agree within [`FEET_AGREEMENT_DEG`]) |
 //! | `left_right` | each hand's and foot's offset along the hips' left axis | a left hand or foot right of its partner by more than [`CheckOptions::swap_m`] |
 //! | `limbs_on_scan` | per limb segment (upper arm, forearm, thigh, shin), the median distance of its skin to the scan | above [`CheckOptions::limb_m`] plus the whole body's median distance to the scan (the sensor's noise: a limb inside the trunk or in the air) |
+//! | `scan_explained` | share of the scan's points above the feet band ([`super::evidence::FEET_HIGH_M`]) farther than [`CheckOptions::unexplained_m`] from every vertex of the fit | above [`CheckOptions::unexplained_share`] (a raised arm the fit left against the trunk: its skin lies on the scan, but the arm's points have no body near them) |
 //!
 //! `top(scan)` is a robust maximum: the height below which all but
 //! [`TOP_IGNORED`] of the scan's points (at least 3) lie, so a stray point
@@ -71,11 +72,23 @@ pub struct CheckOptions {
     /// inlier distance has its half turn fitted too (its facing is in
     /// doubt).
     pub rival_inliers: f64,
+    /// A scan point above the feet band farther than this from every vertex
+    /// of the fitted body is unexplained (m).
+    pub unexplained_m: f64,
+    /// More than this share of the scan's points above the feet band
+    /// unexplained fails (0-1).
+    pub unexplained_share: f64,
+    /// A fit that passes every check is kept only when its
+    /// [`crate::fit::fit_score`] is within this fraction of the best fit
+    /// tried, passing or not: a retry that passes but explains the scan
+    /// much worse than a failed fit is more likely a wrong facing than the
+    /// body (docs/quality.md, "Retries").
+    pub keep_margin: f64,
 }
 
 impl Default for CheckOptions {
-    /// Measured on the accuracy benchmark's evaluation population
-    /// (docs/quality.md, "The fit's self-check").
+    /// Measured on the accuracy benchmark's evaluation population and the
+    /// robustness sweep (docs/quality.md, "The fit's self-check").
     fn default() -> Self {
         CheckOptions {
             short_m: 0.04,
@@ -87,6 +100,9 @@ impl Default for CheckOptions {
             retries: 2,
             rival_margin: 0.10,
             rival_inliers: 0.7,
+            unexplained_m: 0.08,
+            unexplained_share: 0.0025,
+            keep_margin: 0.25,
         }
     }
 }
@@ -107,15 +123,15 @@ pub enum CheckVerdict {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct FitCheck {
     /// `residuals`, `stature`, `floor`, `facing`, `left_right`,
-    /// `limbs_on_scan`.
+    /// `limbs_on_scan`, `scan_explained`.
     pub id: &'static str,
     /// The outcome.
     pub verdict: CheckVerdict,
-    /// What was measured (mm or degrees, see `unit`), when measured.
+    /// What was measured (mm, degrees or %, see `unit`), when measured.
     pub measured: Option<f64>,
     /// The bound it was held against (same unit).
     pub bound: Option<f64>,
-    /// `mm` or `deg`.
+    /// `mm`, `deg` or `%`.
     pub unit: &'static str,
     /// In the operator's words.
     pub message: String,
@@ -357,7 +373,7 @@ pub struct ResidualBound {
 
 /// Runs every check of the module table on one fit.
 pub fn self_check(input: &CheckInput<'_>, bound: ResidualBound, o: &CheckOptions) -> FitChecks {
-    let mut checks = Vec::with_capacity(6);
+    let mut checks = Vec::with_capacity(7);
     let r = input.residuals;
     let residual_ok = r.scan_to_model_mean <= bound.mean && r.inlier_fraction >= bound.inliers;
     checks.push(check(
@@ -452,6 +468,7 @@ pub fn self_check(input: &CheckInput<'_>, bound: ResidualBound, o: &CheckOptions
     });
     checks.push(left_right(input, o));
     checks.push(limbs_on_scan(input, o));
+    checks.push(scan_explained(input, o));
     let passed = checks.iter().all(|c| c.verdict != CheckVerdict::Fail);
     FitChecks {
         checks,
@@ -568,6 +585,62 @@ fn limbs_on_scan(input: &CheckInput<'_>, o: &CheckOptions) -> FitCheck {
     }
 }
 
+/// At most this many scan points are held against the fit by
+/// `scan_explained` (an even subsample).
+pub const EXPLAINED_SAMPLES: usize = 20_000;
+
+fn scan_explained(input: &CheckInput<'_>, o: &CheckOptions) -> FitCheck {
+    let is_above = |p: &&Vec3| p.is_finite() && f64::from(p.y) > super::evidence::FEET_HIGH_M;
+    let above = input.scan.iter().filter(is_above).count();
+    let body: Vec<Vec3> = input
+        .posed
+        .iter()
+        .map(|v| v.as_vec3())
+        .filter(|v| v.is_finite())
+        .collect();
+    if above == 0 || body.is_empty() {
+        return not_checked(
+            "scan_explained",
+            "%",
+            "the scan has no points above the feet, or the fit no vertices",
+        );
+    }
+    let stride = above.div_ceil(EXPLAINED_SAMPLES).max(1);
+    let queries: Vec<Vec3> = input
+        .scan
+        .iter()
+        .filter(is_above)
+        .step_by(stride)
+        .copied()
+        .collect();
+    let tree = KdTree::build(&body);
+    let far_sq = (o.unexplained_m * o.unexplained_m) as f32;
+    let far = tree
+        .nearest_batch(&queries)
+        .iter()
+        .filter(|nb| nb.is_none_or(|nb| nb.dist_sq > far_sq))
+        .count();
+    let share = far as f64 / queries.len() as f64;
+    check(
+        "scan_explained",
+        share > o.unexplained_share,
+        share * 100.0,
+        o.unexplained_share * 100.0,
+        "%",
+        format!(
+            "{:.2} % of the scan above the feet lies more than {:.0} mm from the fitted body (bound {:.2} %){}",
+            share * 100.0,
+            o.unexplained_m * 1e3,
+            o.unexplained_share * 100.0,
+            if share > o.unexplained_share {
+                ": part of the body (a raised arm?) was not followed by the fit"
+            } else {
+                ""
+            }
+        ),
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -656,6 +729,62 @@ mod tests {
             c.message
         );
         assert!(c.measured.unwrap() < -100.0, "{:?}", c.measured);
+    }
+
+    #[test]
+    fn scan_the_body_does_not_explain_fails_with_its_share() {
+        let (labels, mut posed) = mean_body();
+        let floor = posed.iter().map(|p| p.y).fold(f64::INFINITY, f64::min);
+        let right = posed.iter().map(|p| p.x).fold(f64::NEG_INFINITY, f64::max);
+        for p in &mut posed {
+            p.y -= floor;
+        }
+        // The scan: the body's own skin (every vertex) ...
+        let scan: Vec<Vec3> = posed.iter().map(|p| p.as_vec3()).collect();
+        let above = scan
+            .iter()
+            .filter(|p| f64::from(p.y) > crate::fit::evidence::FEET_HIGH_M)
+            .count();
+        // (The scan's tree is not used by this check.)
+        let tree = KdTree::build(&[Vec3::ZERO]);
+        let residuals = ResidualStats::default();
+        let o = CheckOptions::default();
+        let input = CheckInput {
+            scan: &scan,
+            tree: &tree,
+            posed: &posed,
+            canonical: &posed,
+            residuals: &residuals,
+            feet: None,
+            labels: &labels,
+        };
+        let clean = scan_explained(&input, &o);
+        assert_eq!(clean.verdict, CheckVerdict::Pass, "{}", clean.message);
+        assert!(clean.measured.unwrap() < 0.01, "{:?}", clean.measured);
+        // ... and an arm the fit did not follow: 2 % more points 30 cm right
+        // of the body at shoulder height.
+        let extra = above / 50;
+        let mut with_arm = scan.clone();
+        with_arm.extend((0..extra).map(|i| {
+            Vec3::new(
+                (right + 0.3) as f32 + (i % 10) as f32 * 0.01,
+                1.4 + (i / 10) as f32 * 1e-3,
+                0.0,
+            )
+        }));
+        let input = CheckInput {
+            scan: &with_arm,
+            ..input
+        };
+        let arm = scan_explained(&input, &o);
+        assert_eq!(arm.verdict, CheckVerdict::Fail, "{}", arm.message);
+        let share = 100.0 * extra as f64 / (above + extra) as f64;
+        assert!(
+            (arm.measured.unwrap() - share).abs() < 0.1,
+            "{:?} against {share}",
+            arm.measured
+        );
+        assert!(arm.message.contains("more than 80 mm"), "{}", arm.message);
     }
 
     #[test]

@@ -46,6 +46,13 @@ pub const FEET_AGREEMENT_DEG: f64 = 35.0;
 /// [`crate::fit::FitOptions::facing_spread_deg`] around the booth's front (0°) instead.
 pub const FEET_UNRELIABLE_DEG: f64 = 70.0;
 
+/// Feet of at least this many points (both together) whose directions
+/// differ by more than [`FEET_AGREEMENT_DEG`] but no more than
+/// [`FEET_UNRELIABLE_DEG`] are a natural splayed stance, not a doubt about
+/// the facing: no half turn is fitted for them (docs/quality.md,
+/// "Retries"). Fewer points can point backwards.
+pub const FEET_FIRM_POINTS: usize = 1000;
+
 /// `deg` wrapped into (−180°, 180°].
 pub fn wrap_deg(deg: f64) -> f64 {
     let w = deg.rem_euclid(360.0);

@@ -52,6 +52,7 @@ pub fn people_csv(run: &AccuracyRun) -> Csv {
         "check_floor_mm",
         "check_left_right_mm",
         "check_limbs_mm",
+        "check_unexplained_pct",
     ]);
     for s in &run.people {
         let p = &s.person;
@@ -71,7 +72,9 @@ pub fn people_csv(run: &AccuracyRun) -> Csv {
                 row.extend(["failed".to_string(), exit_code.to_string(), text(message)]);
                 row.extend(std::iter::repeat_n(String::new(), 15));
                 row.push(cell(s.synth_ms));
-                row.extend(std::iter::repeat_n(String::new(), 4 + 6));
+                // merge, fit, replay times; warnings, attempts, first failed; the
+                // five checks' measured values.
+                row.extend(std::iter::repeat_n(String::new(), 3 + 3 + 5));
             }
             super::score::Outcome::Fitted(f) => {
                 let f: &FitScore = f;
@@ -104,7 +107,13 @@ pub fn people_csv(run: &AccuracyRun) -> Csv {
                         .first()
                         .map_or(String::new(), |a| a.failed.join(" ")),
                 ]);
-                for id in ["stature", "floor", "left_right", "limbs_on_scan"] {
+                for id in [
+                    "stature",
+                    "floor",
+                    "left_right",
+                    "limbs_on_scan",
+                    "scan_explained",
+                ] {
                     row.push(
                         f.checks
                             .checks

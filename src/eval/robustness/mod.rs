@@ -36,6 +36,9 @@ use crate::calib::builtin::BUILTIN_RIGS;
 use crate::error::{Classify, ErrorClass};
 use crate::eval::accuracy::score::{Truth, score_fit};
 use crate::eval::output::{Csv, cell, text, write_csv, write_json};
+use crate::fit::Attempt;
+use crate::fit::check::FitCheck;
+use crate::fit::evidence::FeetEvidence;
 use crate::io::atomic::write_atomic;
 use crate::model::Model;
 use crate::replay::{ReplayOptions, replay_session};
@@ -149,6 +152,15 @@ pub struct CaseResult {
     pub attempts: usize,
     /// The checks the first fit failed.
     pub first_failed: Vec<&'static str>,
+    /// Every fit the replay ran: why, from which facing, its score, its
+    /// failed checks, whether kept (JSON only; fitted cases, empty when
+    /// refused: the replay's diagnostic fit.json holds those).
+    pub fits: Vec<Attempt>,
+    /// What the feet said about the facing (JSON only).
+    pub feet: Option<FeetEvidence>,
+    /// The kept fit's self-check, every check with its measured value and
+    /// bound (JSON only; fitted cases).
+    pub checks: Vec<FitCheck>,
     /// The replay's warnings.
     pub warnings: Vec<String>,
     /// Whether a warning names the broken camera (`None`: no fault).
@@ -318,6 +330,9 @@ pub fn run_robustness(
             silent_flip: false,
             attempts: 0,
             first_failed: Vec::new(),
+            fits: Vec::new(),
+            feet: None,
+            checks: Vec::new(),
             warnings: Vec::new(),
             fault_named: None,
             replay_ms,
@@ -333,6 +348,9 @@ pub fn run_robustness(
                 result.facing_error_deg = Some(score.facing_error_deg);
                 result.silent_flip = score.flip;
                 result.attempts = report.fit.attempts.len();
+                result.fits = report.fit.attempts.clone();
+                result.feet = report.fit.facing_evidence;
+                result.checks = report.fit.checks.checks.clone();
                 result.first_failed = report
                     .fit
                     .attempts

@@ -13,7 +13,8 @@
 //!   [`FEET_UNRELIABLE_DEG`] apart), the best trial at least 90° from the
 //!   kept one that scored within [`CheckOptions::rival_margin`] of it (a
 //!   back and a front the trials could not tell apart); and with feet that
-//!   only roughly agree (more than [`FEET_AGREEMENT_DEG`] apart), or a fit
+//!   only roughly agree (more than [`FEET_AGREEMENT_DEG`] apart) from fewer
+//!   than [`FEET_FIRM_POINTS`] points, or a fit
 //!   holding less than [`CheckOptions::rival_inliers`] of the scan within
 //!   the inlier distance, else the kept facing's half turn (a foot of a few
 //!   dozen noisy points can point backwards: at 160×120 with a camera
@@ -21,8 +22,12 @@
 //!   them passed every check back to front, 541 mm per vertex).
 //!
 //! Of the fits that pass every check the one with the lowest
-//! [`fit_score`] is kept; when none passes, the lowest-scoring one is
-//! returned failed ([`crate::fit::fit_body_inspect`], so the caller can show
+//! [`fit_score`] is kept, provided it scores within
+//! [`CheckOptions::keep_margin`] of the lowest score of every fit tried
+//! (a retry that passes while explaining the scan much worse than a failed
+//! fit is a wrong facing more often than the body: at 160×120, 67 % worse
+//! and back to front, 463 mm per vertex); otherwise, or when none passes,
+//! the lowest-scoring one is returned failed ([`crate::fit::fit_body_inspect`], so the caller can show
 //! the operator what was found) and [`crate::fit::fit_body`] refuses it
 //! ([`FitError::Rejected`]).
 
@@ -32,7 +37,7 @@ use crate::fit::check::CheckOptions;
 use crate::fit::error::FitError;
 use crate::fit::evidence::FeetEvidence;
 pub use crate::fit::evidence::wrap_deg;
-use crate::fit::evidence::{FEET_AGREEMENT_DEG, FEET_UNRELIABLE_DEG};
+use crate::fit::evidence::{FEET_AGREEMENT_DEG, FEET_FIRM_POINTS, FEET_UNRELIABLE_DEG};
 
 /// A retry starts at least this far (degrees) from every facing fitted.
 pub const RETRY_APART_DEG: f64 = 60.0;
@@ -107,7 +112,7 @@ fn next_start(t: &Tried<'_>, checks: &CheckOptions) -> Option<(f64, AttemptCause
     }
     let rough = t
         .feet
-        .is_some_and(|f| f.disagreement_deg > FEET_AGREEMENT_DEG);
+        .is_some_and(|f| f.disagreement_deg > FEET_AGREEMENT_DEG && f.points < FEET_FIRM_POINTS);
     let poor = t.inliers < checks.rival_inliers;
     if reliable(t.feet) && !rough && !poor {
         return None;
@@ -123,6 +128,14 @@ fn next_start(t: &Tried<'_>, checks: &CheckOptions) -> Option<(f64, AttemptCause
         .map(|&(f, _)| f);
     let half_turn = (rough || poor).then_some(first + 180.0);
     close.or(half_turn).map(|f| (f, AttemptCause::RivalFacing))
+}
+
+/// The facing trial's score at a fit's own start facing.
+fn trial_score(fit: &FitResult) -> Option<f64> {
+    fit.facing_scores
+        .iter()
+        .find(|(f, _)| *f == fit.facing_deg)
+        .map(|&(_, s)| s)
 }
 
 /// Runs the retries after `first` (module docs); `run(facing)` fits from
@@ -150,18 +163,11 @@ pub(super) fn with_retries(
         tried.push(run(facing)?);
         causes.push(cause);
     }
-    let pick = |pass_only: bool| {
-        tried
-            .iter()
-            .enumerate()
-            .filter(|(_, t)| !pass_only || t.checks.passed)
-            .min_by(|a, b| fit_score(a.1).total_cmp(&fit_score(b.1)))
-            .map(|(i, _)| i)
-    };
-    let (kept, passed) = match pick(true) {
-        Some(i) => (i, true),
-        None => (pick(false).unwrap_or(0), false),
-    };
+    let scored: Vec<(f64, bool)> = tried
+        .iter()
+        .map(|t| (fit_score(t), t.checks.passed))
+        .collect();
+    let (kept, passed) = keep(&scored, options.checks.keep_margin);
     let attempts: Vec<Attempt> = tried
         .iter()
         .zip(&causes)
@@ -173,6 +179,7 @@ pub(super) fn with_retries(
             failed: t.checks.failed_ids(),
             kept: i == kept,
             time_ms: t.total_ms,
+            trial_score: trial_score(t),
         })
         .collect();
     let total_ms: f64 = attempts.iter().map(|a| a.time_ms).sum();
@@ -185,6 +192,26 @@ pub(super) fn with_retries(
     fit.total_ms = total_ms;
     debug_assert_eq!(passed, fit.checks.passed);
     Ok(fit)
+}
+
+/// Which of the fits `(score, passed)` is kept, and whether it passed: the
+/// lowest-scoring passing fit when it scores within `margin` of the lowest
+/// score of all, else the lowest-scoring fit, failed (module docs).
+fn keep(scored: &[(f64, bool)], margin: f64) -> (usize, bool) {
+    let pick = |pass_only: bool| {
+        scored
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| !pass_only || s.1)
+            .min_by(|a, b| a.1.0.total_cmp(&b.1.0))
+            .map(|(i, _)| i)
+    };
+    let best = pick(false).unwrap_or(0);
+    let best_score = scored.get(best).map_or(f64::NAN, |s| s.0);
+    match pick(true) {
+        Some(i) if scored[i].0 <= (1.0 + margin) * best_score => (i, true),
+        _ => (best, false),
+    }
 }
 
 /// `fit` when it passed every check, else [`FitError::Rejected`] naming the
@@ -284,6 +311,35 @@ mod tests {
             inliers: 0.9,
         };
         assert_eq!(next_start(&t, &o), Some((74.0, AttemptCause::RivalFacing)));
+        // The same splay from thousands of points (a natural stance at
+        // 640×480: the demo's feet are 47° apart from 5,777 points) is no
+        // doubt.
+        let splayed = FeetEvidence {
+            points: FEET_FIRM_POINTS,
+            ..rough
+        };
+        let t = Tried {
+            feet: Some(&splayed),
+            ..t
+        };
+        assert_eq!(next_start(&t, &o), None);
+    }
+
+    #[test]
+    fn a_passing_fit_far_worse_than_a_failed_one_is_not_kept() {
+        // The passing retry scores best, or within 25 % of the failed
+        // first fit: kept.
+        assert_eq!(keep(&[(0.030, false), (0.020, true)], 0.25), (1, true));
+        assert_eq!(keep(&[(0.020, false), (0.024, true)], 0.25), (1, true));
+        // 67 % worse (a back-to-front retry at 160×120): the failed first
+        // fit is returned, to be refused.
+        assert_eq!(keep(&[(0.025, false), (0.042, true)], 0.25), (0, false));
+        // The lowest-scoring passing fit of several; none passing.
+        assert_eq!(
+            keep(&[(0.012, true), (0.011, true), (0.010, false)], 0.25),
+            (1, true)
+        );
+        assert_eq!(keep(&[(0.03, false), (0.02, false)], 0.25), (1, false));
     }
 
     #[test]

@@ -366,24 +366,27 @@ pub(super) fn check_options(o: &FitOptions) -> Result<(), FitError> {
         ("checks.facing_deg", o.checks.facing_deg),
         ("checks.swap_m", o.checks.swap_m),
         ("checks.limb_m", o.checks.limb_m),
+        ("checks.unexplained_m", o.checks.unexplained_m),
     ] {
         if !pos(v) {
             return bad(name.into(), "a positive finite number", v.to_string());
         }
     }
-    if !(o.checks.rival_inliers.is_finite() && (0.0..=1.0).contains(&o.checks.rival_inliers)) {
-        return bad(
-            "checks.rival_inliers".into(),
-            "a share in [0, 1]",
-            o.checks.rival_inliers.to_string(),
-        );
+    for (name, v) in [
+        ("checks.rival_inliers", o.checks.rival_inliers),
+        ("checks.unexplained_share", o.checks.unexplained_share),
+    ] {
+        if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
+            return bad(name.into(), "a share in [0, 1]", v.to_string());
+        }
     }
-    if !(o.checks.rival_margin.is_finite() && o.checks.rival_margin >= 0.0) {
-        return bad(
-            "checks.rival_margin".into(),
-            "a finite number ≥ 0",
-            o.checks.rival_margin.to_string(),
-        );
+    for (name, v) in [
+        ("checks.rival_margin", o.checks.rival_margin),
+        ("checks.keep_margin", o.checks.keep_margin),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return bad(name.into(), "a finite number ≥ 0", v.to_string());
+        }
     }
     if !(o.energy_tolerance.is_finite() && o.energy_tolerance >= 0.0) {
         return bad(

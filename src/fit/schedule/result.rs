@@ -153,6 +153,9 @@ pub struct Attempt {
     pub kept: bool,
     /// Its wall time (ms).
     pub time_ms: f64,
+    /// Its facing trial's score at its start facing (the short first stage:
+    /// the quantity of [`FitResult::facing_scores`]).
+    pub trial_score: Option<f64>,
 }
 
 /// How well a fit matches its scan, both ways: scan → model mean plus
