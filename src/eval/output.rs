@@ -106,6 +106,11 @@ pub fn write_csv(dir: &Path, name: &str, csv: &Csv) -> Result<PathBuf, EvalError
     write(&dir.join(format!("{name}.csv")), csv.to_text().as_bytes())
 }
 
+/// Writes `dir/name.md`.
+pub fn write_markdown(dir: &Path, name: &str, text: &str) -> Result<PathBuf, EvalError> {
+    write(&dir.join(format!("{name}.md")), text.as_bytes())
+}
+
 /// Writes `dir/name.json` (pretty).
 pub fn write_json<T: Serialize>(dir: &Path, name: &str, value: &T) -> Result<PathBuf, EvalError> {
     let path = dir.join(format!("{name}.json"));

@@ -5,9 +5,8 @@ use super::AccuracyRun;
 use super::score::FitScore;
 use super::summary::{OverPeople, Summary};
 use crate::eval::EvalError;
-use crate::eval::output::{Csv, cell, text, write_csv, write_json};
+use crate::eval::output::{Csv, cell, text, write_csv, write_json, write_markdown};
 use crate::eval::plot::{Chart, Mark, PlotOutcome, Series, save_png};
-use crate::io::atomic::write_atomic;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -397,13 +396,8 @@ pub fn write_run(run: &AccuracyRun, dir: &Path) -> Result<(Vec<PathBuf>, bool), 
         write_json(dir, "accuracy", run)?,
         write_csv(dir, "people", &people_csv(run))?,
         write_csv(dir, "measurements", &measurements_csv(run))?,
+        write_markdown(dir, "summary", &summary_markdown(run))?,
     ];
-    let md = dir.join("summary.md");
-    write_atomic(&md, summary_markdown(run).as_bytes()).map_err(|source| EvalError::Io {
-        path: md.clone(),
-        source,
-    })?;
-    files.push(md);
     let plots: [(&str, Chart); 3] = [
         ("measurement_errors", measurement_chart(run)),
         (

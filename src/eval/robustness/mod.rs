@@ -35,11 +35,10 @@ use super::EvalError;
 use crate::calib::builtin::BUILTIN_RIGS;
 use crate::error::{Classify, ErrorClass};
 use crate::eval::accuracy::score::{Truth, score_fit};
-use crate::eval::output::{Csv, cell, text, write_csv, write_json};
+use crate::eval::output::{Csv, cell, text, write_csv, write_json, write_markdown};
 use crate::fit::Attempt;
 use crate::fit::check::FitCheck;
 use crate::fit::evidence::FeetEvidence;
-use crate::io::atomic::write_atomic;
 use crate::model::Model;
 use crate::replay::{ReplayOptions, replay_session};
 use crate::synth::evaluation::{EVALUATION_SALT, EvalBand, EvalGenerator, write_subject_session};
@@ -558,17 +557,11 @@ pub fn summary_markdown(run: &RobustnessRun) -> String {
 
 /// Writes robustness.json, cases.csv and summary.md into `dir`.
 pub fn write_robustness(run: &RobustnessRun, dir: &Path) -> Result<Vec<PathBuf>, EvalError> {
-    let mut files = vec![
+    Ok(vec![
         write_json(dir, "robustness", run)?,
         write_csv(dir, "cases", &cases_csv(run))?,
-    ];
-    let md = dir.join("summary.md");
-    write_atomic(&md, summary_markdown(run).as_bytes()).map_err(|source| EvalError::Io {
-        path: md.clone(),
-        source,
-    })?;
-    files.push(md);
-    Ok(files)
+        write_markdown(dir, "summary", &summary_markdown(run))?,
+    ])
 }
 
 #[cfg(test)]
